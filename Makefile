@@ -1,0 +1,35 @@
+# Every target that needs the virtual environment creates it when missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-dev
+BENCH_STAMP := $(VENV)/.installed-bench
+
+.PHONY: setup test test-slow lint bench-maze clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+$(BENCH_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[dev,bench]' || echo "peers (navix, xminigrid) not installable; bench runs without them"
+	touch $(BENCH_STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2 --durations=15
+
+test-slow: $(STAMP)
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(BIN)/ruff check vfs_jax envs experiments tests
+
+bench-maze: $(BENCH_STAMP)
+	$(BIN)/python -m experiments.bench_maze --json docs/bench_maze_cpu.json
+
+clean:
+	rm -rf $(VENV) .pytest_cache
