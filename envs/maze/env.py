@@ -1,0 +1,96 @@
+"""The maze registry and the functional env object returned by `envs.maze.make(name)`."""
+
+import functools
+from dataclasses import dataclass
+from typing import Callable
+
+import jax
+
+from envs.maze import classic, core, keycorridor, multiroom
+from envs.maze.state import State, Timestep
+
+
+@dataclass(frozen=True)
+class Env:
+    """A maze task: pure `reset(key) -> State`, `step(state, action) -> Timestep`, `observe`, `render`.
+
+    Every method is a pure function of its arguments (jit/vmap them freely); the object itself only
+    carries static configuration and is hashable, so it may be a static argument of `jax.jit`.
+    """
+
+    name: str
+    minigrid_id: str
+    width: int
+    height: int
+    max_steps: int
+    generator: Callable[[jax.Array], State]
+
+    num_actions: int = 7
+
+    def reset(self, key: jax.Array) -> State:
+        return self.generator(key)
+
+    def step(self, state: State, action: jax.Array) -> Timestep:
+        return core.step(state, action)
+
+    def observe(self, state: State) -> jax.Array:
+        return core.observe(state)
+
+    def render(self, state: State, tile_size: int = 32) -> jax.Array:
+        from envs.maze.render import render
+
+        return render(state, tile_size)
+
+    @property
+    def obs_shape(self) -> tuple[int, int, int]:
+        return (self.width, self.height, 3)
+
+
+def _multiroom(name, mg_id, n, size, max_steps=None):
+    gen = functools.partial(multiroom.generate, min_rooms=n, max_rooms=n, max_size=size, max_steps=max_steps)
+    return Env(name, mg_id, 25, 25, max_steps or n * 20, gen)
+
+
+def _keycorridor(name, mg_id, s, r):
+    gen = functools.partial(keycorridor.generate, room_size=s, num_rows=r)
+    side = (s - 1) * 3 + 1
+    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen)
+
+
+_ENVS = {
+    e.name: e
+    for e in [
+        _multiroom("MultiRoom-N2-S4", "MiniGrid-MultiRoom-N2-S4-v0", 2, 4),
+        _multiroom("MultiRoom-N4-S5", "MiniGrid-MultiRoom-N4-S5-v1", 4, 5),
+        _multiroom("MultiRoom-N6", "MiniGrid-MultiRoom-N6-v0", 6, 10),
+        # the paper's 10-room modification of N2-S4 (no MiniGrid id; `minigrid_id` builds it by kwargs)
+        _multiroom("MultiRoom-N10-S4", "", 10, 4),
+        _keycorridor("KeyCorridor-S3R3", "MiniGrid-KeyCorridorS3R3-v0", 3, 3),
+        _keycorridor("KeyCorridor-S6R3", "MiniGrid-KeyCorridorS6R3-v0", 6, 3),
+        Env("DoorKey-8x8", "MiniGrid-DoorKey-8x8-v0", 8, 8, 640, functools.partial(classic.doorkey, size=8)),
+        Env("FourRooms", "MiniGrid-FourRooms-v0", 19, 19, 100, classic.fourrooms),
+    ]
+}
+
+NAMES: tuple[str, ...] = tuple(_ENVS)
+PAPER_TASKS: tuple[str, ...] = NAMES[:6]
+
+
+def make(name: str) -> Env:
+    """The env called `name`; raises ValueError listing the valid names otherwise."""
+    if name not in _ENVS:
+        raise ValueError(f"unknown maze {name!r}; valid names: {', '.join(NAMES)}")
+    return _ENVS[name]
+
+
+def make_minigrid(name: str, **kwargs):
+    """The reference `minigrid` env for `name` (needs the optional `minigrid` package)."""
+    import gymnasium as gym
+    import minigrid  # noqa: F401  (registers the MiniGrid ids)
+
+    env = make(name)
+    if name == "MultiRoom-N10-S4":
+        from minigrid.envs import MultiRoomEnv
+
+        return MultiRoomEnv(minNumRooms=10, maxNumRooms=10, maxRoomSize=4, **kwargs)
+    return gym.make(env.minigrid_id, **kwargs).unwrapped
