@@ -1,0 +1,74 @@
+"""vmap inside scan equals single runs; same seed, same result; auto-reset keeps episodes valid."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs.maze as M
+
+
+def _rollout(env, key, steps):
+    k_reset, k_act = jax.random.split(key)
+    state = env.reset(k_reset)
+    actions = jax.random.randint(k_act, (steps,), 0, env.num_actions)
+
+    def body(s, a):
+        ts = env.step(s, a)
+        return ts.state, (env.observe(ts.state), ts.reward, ts.terminated, ts.truncated)
+
+    return jax.lax.scan(body, state, actions)[1]
+
+
+@pytest.mark.parametrize("name", ["MultiRoom-N4-S5", "KeyCorridor-S3R3"])
+def test_vmap_scan_equals_single_runs(name):
+    env = M.make(name)
+    keys = jax.random.split(jax.random.PRNGKey(3), 64)
+    batched = jax.jit(jax.vmap(lambda k: _rollout(env, k, 40)))(keys)
+    single = jax.jit(lambda k: _rollout(env, k, 40))
+    for i in range(64):
+        for a, b in zip(jax.tree.leaves(single(keys[i])), jax.tree.leaves(batched)):
+            np.testing.assert_array_equal(a, b[i])
+
+
+def test_same_seed_same_layout_different_seed_different_layout():
+    env = M.make("MultiRoom-N6")
+    reset = jax.jit(env.reset)
+    a, b = reset(jax.random.PRNGKey(5)), reset(jax.random.PRNGKey(5))
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(x, y)
+    c = reset(jax.random.PRNGKey(6))
+    assert not np.array_equal(a.grid, c.grid)
+
+
+@pytest.mark.parametrize("mode", ["pool", "fresh"])
+def test_autoreset_restarts_done_envs(mode):
+    env = M.make("MultiRoom-N2-S4")
+    ar = M.AutoReset(env, mode=mode, pool_size=32, refresh=4)
+    s = ar.reset(jax.random.PRNGKey(0), 16)
+
+    @jax.jit
+    def run(s, key):
+        def body(s, k):
+            s, ts = ar.step(s, jax.random.randint(k, (16,), 0, 7))
+            return s, (ts.done, ts.state.step_count, ts.reward)
+
+        return jax.lax.scan(body, s, jax.random.split(key, 100))
+
+    s, (done, count, reward) = run(s, jax.random.PRNGKey(1))
+    done, count = np.asarray(done), np.asarray(count)
+    assert done.sum() >= 16  # max_steps is 40, so every env finished at least twice
+    assert np.all(count[done] == 0), "a finished env must restart at step 0"
+    assert np.all(count[~done] > 0)
+    assert np.all(count <= env.max_steps)
+    # same seed, same rollout
+    s2, (done2, _, _) = run(ar.reset(jax.random.PRNGKey(0), 16), jax.random.PRNGKey(1))
+    np.testing.assert_array_equal(done, np.asarray(done2))
+
+
+def test_autoreset_rejects_bad_config():
+    env = M.make("MultiRoom-N2-S4")
+    with pytest.raises(ValueError, match="mode"):
+        M.AutoReset(env, mode="sometimes")
+    with pytest.raises(ValueError, match="refresh"):
+        M.AutoReset(env, pool_size=4, refresh=8)
