@@ -9,16 +9,18 @@
 Every function is pure and jit/vmap-safe. Actions are MiniGrid's 0..6 (left, right, forward, pickup,
 drop, toggle, done); any other value behaves like `done` (only the step count advances) where MiniGrid
 would raise. Steps after termination keep MiniGrid's rules; use `AutoReset` for batched rollouts.
-`from_minigrid(env)` imports a live `minigrid` env's layout into a `State`.
+`from_minigrid(env)` imports a live `minigrid` env's layout into a `State`. Importing this package
+registers the gymnasium ids `VFS/<name>-v0` (single env and `gymnasium.make_vec`).
 """
 
 from envs.maze.autoreset import AutoReset, AutoResetState
 from envs.maze.core import observe, step
 from envs.maze.env import NAMES, PAPER_TASKS, Env, make, make_minigrid
+from envs.maze.gym import MazeGymEnv, MazeVectorEnv
 from envs.maze.interop import from_minigrid
 from envs.maze.state import State, Timestep
 
 __all__ = [
-    "AutoReset", "AutoResetState", "Env", "NAMES", "PAPER_TASKS", "State", "Timestep",
+    "AutoReset", "AutoResetState", "Env", "MazeGymEnv", "MazeVectorEnv", "NAMES", "PAPER_TASKS", "State", "Timestep",
     "from_minigrid", "make", "make_minigrid", "observe", "step",
 ]
