@@ -48,6 +48,13 @@ class AutoReset:
                 f"AutoReset needs pool_size >= 1 and 1 <= refresh <= pool_size, got {self.pool_size}, {self.refresh}"
             )
 
+    @classmethod
+    def for_batch(cls, env: Env, batch_size: int, mode: str = "pool") -> "AutoReset":
+        """Pool settings for a batch: refresh as many layouts per step as episodes can end
+        (`batch / max_steps`, rounded up), from a pool of at least 1024."""
+        refresh = max(1, -(-batch_size // env.max_steps))
+        return cls(env, mode, pool_size=max(1024, 4 * refresh), refresh=refresh)
+
     def _gen(self, key, n):
         return jax.vmap(self.env.reset)(jax.random.split(key, n))
 
