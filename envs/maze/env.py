@@ -24,11 +24,18 @@ class Env:
     height: int
     max_steps: int
     generator: Callable[[jax.Array], State]
+    batch_generator: Callable[[jax.Array, int], State] | None = None
 
     num_actions: int = 7
 
     def reset(self, key: jax.Array) -> State:
         return self.generator(key)
+
+    def reset_batch(self, key: jax.Array, n: int) -> State:
+        """n independent layouts (batched leaves); may be cheaper than `vmap(reset)` (MultiRoom)."""
+        if self.batch_generator is not None:
+            return self.batch_generator(key, n)
+        return jax.vmap(self.generator)(jax.random.split(key, n))
 
     def step(self, state: State, action: jax.Array) -> Timestep:
         return core.step(state, action)
@@ -47,8 +54,10 @@ class Env:
 
 
 def _multiroom(name, mg_id, n, size, max_steps=None):
-    gen = functools.partial(multiroom.generate, min_rooms=n, max_rooms=n, max_size=size, max_steps=max_steps)
-    return Env(name, mg_id, 25, 25, max_steps or n * 20, gen)
+    cfg = dict(min_rooms=n, max_rooms=n, max_size=size, max_steps=max_steps)
+    gen = functools.partial(multiroom.generate, **cfg)
+    batch = functools.partial(multiroom.generate_batch, **cfg)
+    return Env(name, mg_id, 25, 25, max_steps or n * 20, gen, batch)
 
 
 def _keycorridor(name, mg_id, s, r):

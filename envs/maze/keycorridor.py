@@ -2,75 +2,57 @@
 
 A 3-column grid of rooms: the middle column is a hallway, a locked door leads to the ball in the right
 column, its key lies in a random left room, and `connect_all` adds random closed doors until every room
-is reachable (its rejection loop is a bounded `while_loop`, at most MiniGrid's 5000 iterations).
+is reachable (its rejection loop becomes at most one uniform pick per wall; see `_connect_all`).
 """
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs.maze import constants as C
-from envs.maze.sampling import choose_cell, place_mask, randint, set_cell
+from envs.maze.sampling import choose_cell, choose_index, place_mask, randint, set_cell
 from envs.maze.state import State, empty_grid, make_state
 
 NUM_COLS = 3
-CONNECT_MAX_ITERS = 5000
 
 
-def _reach(h_conn, v_conn, start_j, start_i):
-    """bool[rows, cols]: rooms reachable from the start room through doors or removed walls."""
-    rows, cols = v_conn.shape[0] + 1, h_conn.shape[1] + 1
-    reach = jnp.zeros((rows, cols), bool).at[start_j, start_i].set(True)
-
-    def grow(_, r):
-        r = r.at[:, 1:].set(r[:, 1:] | (r[:, :-1] & h_conn))
-        r = r.at[:, :-1].set(r[:, :-1] | (r[:, 1:] & h_conn))
-        r = r.at[1:, :].set(r[1:, :] | (r[:-1, :] & v_conn))
-        r = r.at[:-1, :].set(r[:-1, :] | (r[1:, :] & v_conn))
-        return r
-
-    return jax.lax.fori_loop(0, rows * cols, grow, reach)
+def _edges(rows: int, cols: int):
+    """Static endpoints (flat room ids) of the horizontal then vertical walls between rooms."""
+    h = [(j * cols + i, j * cols + i + 1) for j in range(rows) for i in range(cols - 1)]
+    v = [(j * cols + i, (j + 1) * cols + i) for j in range(rows - 1) for i in range(cols)]
+    return np.array(h + v, np.int32)
 
 
-def _connect_all(key, h_conn, v_conn, locked, start_j, start_i):
-    """MiniGrid's `connect_all`: returns the connectivity and which edges got a new door, and its colour."""
-    rows, cols = locked.shape
-    h_new = jnp.zeros_like(h_conn)
-    v_new = jnp.zeros_like(v_conn)
-    h_col = jnp.zeros(h_conn.shape, jnp.int32)
-    v_col = jnp.zeros(v_conn.shape, jnp.int32)
+def _reach(conn, ends, n_rooms, start):
+    """bool[n_rooms]: rooms reachable from `start` through connected edges (doors, removed walls)."""
+    adj = jnp.zeros((n_rooms, n_rooms), bool).at[ends[:, 0], ends[:, 1]].set(conn).at[ends[:, 1], ends[:, 0]].set(conn)
+    adj = adj | jnp.eye(n_rooms, dtype=bool)
+    reach = jnp.zeros(n_rooms, bool).at[start].set(True)
+    return jax.lax.fori_loop(0, n_rooms, lambda _, r: jnp.any(adj & r[None, :], axis=1), reach)
 
-    def cond(c):
-        it, _, h, v, *_ = c
-        return (it <= CONNECT_MAX_ITERS) & ~jnp.all(_reach(h, v, start_j, start_i))
 
-    def body(c):
-        it, k, h, v, hn, vn, hc, vc = c
-        k, ki, kj, kk, kc = jax.random.split(k, 5)
-        i, j, d = randint(ki, 0, cols), randint(kj, 0, rows), randint(kk, 0, 4)
-        color = randint(kc, 0, C.NUM_COLORS)
-        horiz = (d == 0) | (d == 2)
-        ei = jnp.where(d == 2, i - 1, i)  # edge index: horizontal edge (j, ei) joins (ei, j) and (ei+1, j)
-        ej = jnp.where(d == 3, j - 1, j)  # vertical edge (ej, i) joins (i, ej) and (i, ej+1)
-        ni = i + jnp.where(d == 0, 1, 0) - jnp.where(d == 2, 1, 0)
-        nj = j + jnp.where(d == 1, 1, 0) - jnp.where(d == 3, 1, 0)
-        exists = (ni >= 0) & (ni < cols) & (nj >= 0) & (nj < rows)
-        eic = jnp.clip(ei, 0, cols - 2)
-        ejc = jnp.clip(ej, 0, rows - 2)
-        already = jnp.where(horiz, h[jnp.clip(j, 0, rows - 1), eic], v[ejc, jnp.clip(i, 0, cols - 1)])
-        nic, njc = jnp.clip(ni, 0, cols - 1), jnp.clip(nj, 0, rows - 1)
-        add = exists & ~already & ~locked[j, i] & ~locked[njc, nic]
-        add_h, add_v = add & horiz, add & ~horiz
-        h = h.at[j, eic].set(h[j, eic] | add_h)
-        hn = hn.at[j, eic].set(hn[j, eic] | add_h)
-        hc = hc.at[j, eic].set(jnp.where(add_h, color, hc[j, eic]))
-        v = v.at[ejc, i].set(v[ejc, i] | add_v)
-        vn = vn.at[ejc, i].set(vn[ejc, i] | add_v)
-        vc = vc.at[ejc, i].set(jnp.where(add_v, color, vc[ejc, i]))
-        return it + 1, k, h, v, hn, vn, hc, vc
+def _connect_all(key, conn, locked, start, rows, cols):
+    """MiniGrid's `connect_all`. Its loop draws (room, wall) uniformly and skips invalid draws; every
+    valid wall is drawn from either side, so each accepted door is uniform over the valid walls. One
+    uniform pick among valid walls per addition reproduces that exactly in at most #walls steps.
+    Returns which walls got a new door and the door colours."""
+    ends = jnp.asarray(_edges(rows, cols))
+    flat_locked = locked.reshape(-1)
+    n_edges = ends.shape[0]
 
-    init = (jnp.int32(0), key, h_conn, v_conn, h_new, v_new, h_col, v_col)
-    _, _, h, v, hn, vn, hc, vc = jax.lax.while_loop(cond, body, init)
-    return hn, vn, hc, vc
+    def add(i, c):
+        conn, new, colors = c
+        k_e, k_c = jax.random.split(jax.random.fold_in(key, i))
+        done = jnp.all(_reach(conn, ends, rows * cols, start))
+        valid = ~conn & ~flat_locked[ends[:, 0]] & ~flat_locked[ends[:, 1]]
+        e = choose_index(k_e, valid)
+        put = ~done & jnp.any(valid)
+        pick = (jnp.arange(n_edges) == e) & put
+        return conn | pick, new | pick, jnp.where(pick, randint(k_c, 0, C.NUM_COLORS), colors)
+
+    init = (conn, jnp.zeros(n_edges, bool), jnp.zeros(n_edges, jnp.int32))
+    _, new, colors = jax.lax.fori_loop(0, n_edges, add, init)
+    return new, colors
 
 
 def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None) -> State:
@@ -128,13 +110,16 @@ def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None
     fy = jnp.clip(ys[..., None] + dirs[:, 1], 0, height - 1)
     front = grid[fx, fy, 0]
     ok = free[..., None] & ((front == C.EMPTY) | (front == C.WALL))
-    logits = jnp.where(ok.reshape(-1), 0.0, -jnp.inf)
-    flat = jax.random.categorical(ks[8], logits)
+    flat = choose_index(ks[8], ok.reshape(-1))
     agent = jnp.stack([flat // (height * 4), (flat // 4) % height]).astype(jnp.int32)
     agent_dir = (flat % 4).astype(jnp.int32)
 
-    start_i, start_j = agent[0] // step, agent[1] // step
-    hn, vn, hc, vc = _connect_all(ks[9], h_conn, v_conn, locked, start_j, start_i)
+    start = (agent[1] // step) * cols + agent[0] // step
+    conn = jnp.concatenate([h_conn.reshape(-1), v_conn.reshape(-1)])
+    new, colors = _connect_all(ks[9], conn, locked, start, rows, cols)
+    n_h = rows * (cols - 1)
+    hn, vn = new[:n_h].reshape(rows, cols - 1), new[n_h:].reshape(rows - 1, cols)
+    hc, vc = colors[:n_h].reshape(rows, cols - 1), colors[n_h:].reshape(rows - 1, cols)
     door = lambda c: jnp.stack([jnp.full_like(c, C.DOOR), c, jnp.full_like(c, C.CLOSED)], -1).astype(jnp.uint8)
     grid = grid.at[h_pos[..., 0], h_pos[..., 1]].set(
         jnp.where(hn[..., None], door(hc), grid[h_pos[..., 0], h_pos[..., 1]]))

@@ -6,41 +6,41 @@ holds `numRooms` rooms. Here each restart is drawn in parallel `chains_per_round
 first complete chain is kept, which has the same distribution as MiniGrid's sequential restarts.
 """
 
+from dataclasses import dataclass
+
 import jax
 import jax.numpy as jnp
 
 from envs.maze import constants as C
-from envs.maze.sampling import choose_cell, place_mask, randint, set_cell, wall_rect_mask
+from envs.maze.sampling import bits_to_int, choose_cell, place_mask, randint, set_cell, wall_rect_mask
 from envs.maze.state import State, empty_grid, make_state
 
 MIN_ROOM_SIZE = 4
 EXIT_TRIES = 8
 
 
-def _first_room(key, width, height, max_size):
-    k1, k2, k3, k4 = jax.random.split(key, 4)
-    entry = jnp.stack([randint(k1, 0, width - 2), randint(k2, 0, width - 2)])
-    size = jnp.stack([randint(k3, MIN_ROOM_SIZE, max_size + 1), randint(k4, MIN_ROOM_SIZE, max_size + 1)])
+def _first_room(bits, width, height, max_size):
+    entry = jnp.stack([bits_to_int(bits[0], 0, width - 2), bits_to_int(bits[1], 0, width - 2)])
+    size = jnp.stack([bits_to_int(b, MIN_ROOM_SIZE, max_size + 1) for b in bits[2:4]])
     ok = (entry[0] + size[0] <= width) & (entry[1] + size[1] < height)
     return entry, size, entry, ok
 
 
-def _try_next_room(key, prev_top, prev_size, entry_wall, tops, sizes, depth, width, height, max_size):
+def _try_next_room(bits, prev_top, prev_size, entry_wall, tops, sizes, depth, width, height, max_size):
     """One of MiniGrid's 8 tries: pick an exit door on the previous room, then a room behind it."""
-    ks = jax.random.split(key, 6)
-    w = randint(ks[0], 0, 3)
+    w = bits_to_int(bits[0], 0, 3)
     exit_wall = w + (w >= entry_wall)  # uniform over the three walls other than the entry wall
     next_entry = (exit_wall + 2) % 4
     tx, ty = prev_top[0], prev_top[1]
     sx, sy = prev_size[0], prev_size[1]
-    off_y = randint(ks[1], 1, sy - 1)
-    off_x = randint(ks[1], 1, sx - 1)
+    off_y = bits_to_int(bits[1], 1, sy - 1)
+    off_x = bits_to_int(bits[1], 1, sx - 1)
     ex = jnp.select([exit_wall == 0, exit_wall == 1, exit_wall == 2], [tx + sx - 1, tx + off_x, tx], tx + off_x)
     ey = jnp.select([exit_wall == 0, exit_wall == 1, exit_wall == 2], [ty + off_y, ty + sy - 1, ty + off_y], ty)
-    nsx = randint(ks[2], MIN_ROOM_SIZE, max_size + 1)
-    nsy = randint(ks[3], MIN_ROOM_SIZE, max_size + 1)
-    ry = randint(ks[4], ey - nsy + 2, ey)
-    rx = randint(ks[5], ex - nsx + 2, ex)
+    nsx = bits_to_int(bits[2], MIN_ROOM_SIZE, max_size + 1)
+    nsy = bits_to_int(bits[3], MIN_ROOM_SIZE, max_size + 1)
+    ry = bits_to_int(bits[4], ey - nsy + 2, ey)
+    rx = bits_to_int(bits[5], ex - nsx + 2, ex)
     top_x = jnp.select([next_entry == 0, next_entry == 1, next_entry == 2], [ex - nsx + 1, rx, ex], rx)
     top_y = jnp.select([next_entry == 0, next_entry == 1, next_entry == 2], [ry, ey - nsy + 1, ry], ey)
     ok = (top_x >= 0) & (top_y >= 0) & (top_x + nsx <= width) & (top_y + nsy < height)
@@ -58,8 +58,8 @@ def _try_next_room(key, prev_top, prev_size, entry_wall, tops, sizes, depth, wid
 
 def _chain(key, num_rooms, max_rooms, width, height, max_size):
     """One restart of MiniGrid's recursive placement: (length, tops, sizes, entry door positions)."""
-    k0, key = jax.random.split(key)
-    top0, size0, entry0, ok0 = _first_room(k0, width, height, max_size)
+    bits = jax.random.bits(key, (max_rooms, EXIT_TRIES, 6), jnp.uint32)
+    top0, size0, entry0, ok0 = _first_room(bits[0, 0], width, height, max_size)
     tops = jnp.zeros((max_rooms, 2), jnp.int32).at[0].set(top0)
     sizes = jnp.zeros((max_rooms, 2), jnp.int32).at[0].set(size0)
     entries = jnp.zeros((max_rooms, 2), jnp.int32).at[0].set(entry0)
@@ -67,13 +67,13 @@ def _chain(key, num_rooms, max_rooms, width, height, max_size):
 
     def level(carry, xs):
         length, tops, sizes, entries, entry_wall = carry
-        depth, k = xs
+        depth, b = xs
         alive = (length == depth) & (depth < num_rooms)
         tries = jax.vmap(
-            lambda kk: _try_next_room(
-                kk, tops[depth - 1], sizes[depth - 1], entry_wall, tops, sizes, depth, width, height, max_size
+            lambda bb: _try_next_room(
+                bb, tops[depth - 1], sizes[depth - 1], entry_wall, tops, sizes, depth, width, height, max_size
             )
-        )(jax.random.split(k, EXIT_TRIES))
+        )(b)
         oks, ntops, nsizes, nentries, nwalls = tries
         first = jnp.argmax(oks)
         place = alive & jnp.any(oks)
@@ -85,69 +85,117 @@ def _chain(key, num_rooms, max_rooms, width, height, max_size):
         return (length, tops, sizes, entries, entry_wall), None
 
     depths = jnp.arange(1, max_rooms)
-    keys = jax.random.split(key, max_rooms - 1)
     (length, tops, sizes, entries, _), _ = jax.lax.scan(
-        level, (length, tops, sizes, entries, jnp.int32(2)), (depths, keys)
+        level, (length, tops, sizes, entries, jnp.int32(2)), (depths, bits[1:])
     )
     return length, tops, sizes, entries
 
 
-def generate(
-    key,
-    *,
-    min_rooms: int,
-    max_rooms: int,
-    max_size: int,
-    width: int = 25,
-    height: int = 25,
-    max_steps: int | None = None,
-    chains_per_round: int = 8,
-    max_rounds: int = 4096,
-) -> State:
-    """A MultiRoom layout with MiniGrid's distribution (see module docstring)."""
-    max_steps = max_rooms * 20 if max_steps is None else max_steps
-    k_n, k_loop, k_col, k_agent, k_dir, k_goal = jax.random.split(key, 6)
-    num_rooms = randint(k_n, min_rooms, max_rooms + 1)
-    chain = jax.vmap(lambda k: _chain(k, num_rooms, max_rooms, width, height, max_size))
+@dataclass(frozen=True)
+class MultiRoomConfig:
+    min_rooms: int
+    max_rooms: int
+    max_size: int
+    width: int = 25
+    height: int = 25
+    max_steps: int | None = None
+    chains_per_round: int = 4
+    max_rounds: int = 4096
+
+    @property
+    def steps(self) -> int:
+        return self.max_rooms * 20 if self.max_steps is None else self.max_steps
+
+    def chains(self, keys, num_rooms):
+        return jax.vmap(lambda k: _chain(k, num_rooms, self.max_rooms, self.width, self.height, self.max_size))(keys)
+
+
+def _first_full_chain(cfg: MultiRoomConfig, key, num_rooms):
+    """MiniGrid's restart loop for one layout: the first chain that holds `num_rooms` rooms."""
 
     def cond(c):
-        i, found, *_ = c
-        return ~found & (i < max_rounds)
+        return ~c[1] & (c[0] < cfg.max_rounds)
 
     def body(c):
-        i, _, k, length, tops, sizes, entries = c
+        i, _, k, *_ = c
         k, sub = jax.random.split(k)
-        lens, ts, ss, es = chain(jax.random.split(sub, chains_per_round))
+        lens, ts, ss, es = cfg.chains(jax.random.split(sub, cfg.chains_per_round), num_rooms)
         full = lens == num_rooms
         j = jnp.argmax(full)
         return i + 1, jnp.any(full), k, lens[j], ts[j], ss[j], es[j]
 
-    z = jnp.zeros((max_rooms, 2), jnp.int32)
-    init = (jnp.int32(0), jnp.bool_(False), k_loop, jnp.int32(0), z, z, z)
-    _, _, _, length, tops, sizes, entries = jax.lax.while_loop(cond, body, init)
+    z = jnp.zeros((cfg.max_rooms, 2), jnp.int32)
+    init = (jnp.int32(0), jnp.bool_(False), key, jnp.int32(0), z, z, z)
+    return jax.lax.while_loop(cond, body, init)[3:]
 
-    room_ids = jnp.arange(max_rooms)
-    walls = jax.vmap(lambda t, s: wall_rect_mask(width, height, t, s))(tops, sizes)
-    walls = jnp.any(walls & (room_ids < length)[:, None, None], axis=0)
-    grid = empty_grid(width, height)
-    grid = jnp.where(walls[..., None], jnp.array([C.WALL, C.GREY, 0], jnp.uint8), grid)
 
-    # each door's colour differs from the previous door's: uniform over the other five
-    def pick_color(prev, k):
-        c = jnp.where(prev < 0, randint(k, 0, C.NUM_COLORS), (prev + 1 + randint(k, 0, C.NUM_COLORS - 1)) % 6)
+def _pooled_full_chains(cfg: MultiRoomConfig, key, n: int):
+    """n layouts' chains at once (fixed room count): rounds of 2n + 8 i.i.d. chains, the complete ones
+    filling the slots in order. The first n complete chains of an i.i.d. sequence are i.i.d. draws of
+    MiniGrid's accepted chain, so this matches `_first_full_chain` in distribution at a fraction of the
+    work under `vmap` (where every layout would run the slowest layout's number of rounds)."""
+    num_rooms = cfg.max_rooms
+    per_round = 2 * n + 8
+    z = jnp.zeros((n, cfg.max_rooms, 2), jnp.int32)
+
+    def cond(c):
+        return (c[1] < n) & (c[0] < cfg.max_rounds)
+
+    def body(c):
+        i, found, k, lens, tops, sizes, entries = c
+        k, sub = jax.random.split(k)
+        ls, ts, ss, es = cfg.chains(jax.random.split(sub, per_round), num_rooms)
+        full = ls == num_rooms
+        slot = jnp.where(full, found + jnp.cumsum(full) - 1, n)
+        slot = jnp.where(slot < n, slot, n)
+        put = lambda buf, x: buf.at[slot].set(x, mode="drop")
+        return (i + 1, jnp.minimum(n, found + full.sum()), k, put(lens, ls), put(tops, ts), put(sizes, ss),
+                put(entries, es))
+
+    init = (jnp.int32(0), jnp.int32(0), key, jnp.zeros(n, jnp.int32), z, z, z)
+    return jax.lax.while_loop(cond, body, init)[3:]
+
+
+def _draw(cfg: MultiRoomConfig, key, length, tops, sizes, entries) -> State:
+    """Walls, doors (each colour differs from the previous door's), the agent in the first room and
+    the goal in the last, as MiniGrid draws them."""
+    w, h, r = cfg.width, cfg.height, cfg.max_rooms
+    k_col, k_agent, k_dir, k_goal = jax.random.split(key, 4)
+    walls = jax.vmap(lambda t, s: wall_rect_mask(w, h, t, s))(tops, sizes)
+    walls = jnp.any(walls & (jnp.arange(r) < length)[:, None, None], axis=0)
+    grid = jnp.where(walls[..., None], jnp.array([C.WALL, C.GREY, 0], jnp.uint8), empty_grid(w, h))
+
+    def pick_color(prev, b):
+        c = jnp.where(prev < 0, bits_to_int(b, 0, C.NUM_COLORS), (prev + 1 + bits_to_int(b, 0, C.NUM_COLORS - 1)) % 6)
         return c, c
 
-    _, colors = jax.lax.scan(pick_color, jnp.int32(-1), jax.random.split(k_col, max_rooms - 1))
+    _, colors = jax.lax.scan(pick_color, jnp.int32(-1), jax.random.bits(k_col, (r - 1,), jnp.uint32))
 
     def put_door(i, g):
-        door = set_cell(g, entries[i], C.DOOR, colors[i - 1], C.CLOSED)
-        return jnp.where(i < length, door, g)
+        return jnp.where(i < length, set_cell(g, entries[i], C.DOOR, colors[i - 1], C.CLOSED), g)
 
-    grid = jax.lax.fori_loop(1, max_rooms, put_door, grid)
-
+    grid = jax.lax.fori_loop(1, r, put_door, grid)
     agent = choose_cell(k_agent, place_mask(grid, tops[0], sizes[0]))
     agent_dir = randint(k_dir, 0, 4)
     last = jnp.maximum(length - 1, 0)
     goal = choose_cell(k_goal, place_mask(grid, tops[last], sizes[last], agent_pos=agent))
     grid = set_cell(grid, goal, C.GOAL, C.GREEN)
-    return make_state(grid, agent, agent_dir, max_steps)
+    return make_state(grid, agent, agent_dir, cfg.steps)
+
+
+def generate(key, **config) -> State:
+    """One MultiRoom layout with MiniGrid's distribution; `config` are `MultiRoomConfig`'s fields."""
+    cfg = MultiRoomConfig(**config)
+    k_n, k_loop, k_draw = jax.random.split(key, 3)
+    num_rooms = randint(k_n, cfg.min_rooms, cfg.max_rooms + 1)
+    return _draw(cfg, k_draw, *_first_full_chain(cfg, k_loop, num_rooms))
+
+
+def generate_batch(key, n: int, **config) -> State:
+    """n layouts, each distributed like `generate`'s; pooled restarts when the room count is fixed."""
+    cfg = MultiRoomConfig(**config)
+    if cfg.min_rooms != cfg.max_rooms:
+        return jax.vmap(lambda k: generate(k, **config))(jax.random.split(key, n))
+    k_loop, k_draw = jax.random.split(key)
+    chains = _pooled_full_chains(cfg, k_loop, n)
+    return jax.vmap(lambda k, *c: _draw(cfg, k, *c))(jax.random.split(k_draw, n), *chains)

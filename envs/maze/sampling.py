@@ -11,6 +11,13 @@ def randint(key, low, high) -> jax.Array:
     return jax.random.randint(key, (), low, high, dtype=jnp.int32)
 
 
+def bits_to_int(bits: jax.Array, low, high) -> jax.Array:
+    """Uniform integers on [low, high) from uint32 random bits (modulo bias below 2**-24 for the
+    ranges used here), so a generator draws all its randomness in one call instead of many splits."""
+    span = jnp.maximum(jnp.asarray(high, jnp.int32) - low, 1).astype(jnp.uint32)
+    return jnp.asarray(low, jnp.int32) + (bits % span).astype(jnp.int32)
+
+
 def rect_mask(width: int, height: int, top, size) -> jax.Array:
     """bool[W, H]: the cells MiniGrid's `place_obj(top, size)` draws from (top clipped at 0)."""
     top = jnp.maximum(jnp.asarray(top, jnp.int32), 0)
@@ -21,10 +28,17 @@ def rect_mask(width: int, height: int, top, size) -> jax.Array:
 
 
 def choose_cell(key, mask: jax.Array) -> jax.Array:
-    """Uniform cell among `mask` (MiniGrid's rejection sampling has this exact distribution)."""
-    logits = jnp.where(mask.reshape(-1), 0.0, -jnp.inf)
-    idx = jax.random.categorical(key, logits)
+    """Uniform cell among `mask` (MiniGrid's rejection sampling has this exact distribution): one
+    random rank among the valid cells, located with a cumulative sum."""
+    idx = choose_index(key, mask.reshape(-1))
     return jnp.stack([idx // mask.shape[1], idx % mask.shape[1]]).astype(jnp.int32)
+
+
+def choose_index(key, mask: jax.Array) -> jax.Array:
+    """Uniform index among the True entries of a 1-D mask."""
+    counts = jnp.cumsum(mask.astype(jnp.int32))
+    rank = randint(key, 0, jnp.maximum(counts[-1], 1))
+    return jnp.argmax(counts > rank).astype(jnp.int32)
 
 
 def place_mask(grid, top, size, agent_pos=None, reject_near=None) -> jax.Array:

@@ -27,7 +27,7 @@ def test_vmap_scan_equals_single_runs(name):
     batched = jax.jit(jax.vmap(lambda k: _rollout(env, k, 40)))(keys)
     single = jax.jit(lambda k: _rollout(env, k, 40))
     for i in range(64):
-        for a, b in zip(jax.tree.leaves(single(keys[i])), jax.tree.leaves(batched)):
+        for a, b in zip(jax.tree.leaves(single(keys[i])), jax.tree.leaves(batched), strict=False):
             np.testing.assert_array_equal(a, b[i])
 
 
@@ -35,7 +35,7 @@ def test_same_seed_same_layout_different_seed_different_layout():
     env = M.make("MultiRoom-N6")
     reset = jax.jit(env.reset)
     a, b = reset(jax.random.PRNGKey(5)), reset(jax.random.PRNGKey(5))
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=False):
         np.testing.assert_array_equal(x, y)
     c = reset(jax.random.PRNGKey(6))
     assert not np.array_equal(a.grid, c.grid)
@@ -44,7 +44,7 @@ def test_same_seed_same_layout_different_seed_different_layout():
 @pytest.mark.parametrize("mode", ["pool", "fresh"])
 def test_autoreset_restarts_done_envs(mode):
     env = M.make("MultiRoom-N2-S4")
-    ar = M.AutoReset(env, mode=mode, pool_size=32, refresh=4)
+    ar = M.AutoReset(env, mode=mode, pool_size=32, refresh=4, period=3)
     s = ar.reset(jax.random.PRNGKey(0), 16)
 
     @jax.jit
@@ -72,3 +72,19 @@ def test_autoreset_rejects_bad_config():
         M.AutoReset(env, mode="sometimes")
     with pytest.raises(ValueError, match="refresh"):
         M.AutoReset(env, pool_size=4, refresh=8)
+    with pytest.raises(ValueError, match="period"):
+        M.AutoReset(env, period=0)
+
+
+def test_autoreset_pool_is_refreshed_on_its_period():
+    env = M.make("DoorKey-8x8")
+    ar = M.AutoReset(env, pool_size=8, refresh=2, period=4)
+    s = ar.reset(jax.random.PRNGKey(0), 4)
+    grids = [np.asarray(s.pool.grid)]
+    step = jax.jit(ar.step)
+    for _ in range(8):
+        s, _ = step(s, jnp.zeros(4, jnp.int32))
+        grids.append(np.asarray(s.pool.grid))
+    changed = [not np.array_equal(a, b) for a, b in zip(grids[:-1], grids[1:], strict=True)]
+    assert changed == [False, False, False, True] * 2  # slots 0-1 at step 4, slots 2-3 at step 8
+    assert np.array_equal(grids[8][4:], grids[0][4:])

@@ -135,7 +135,7 @@ def test_out_of_range_action_is_a_noop(action):
     s = state_of(g)
     ts, ref = step(s, action), step(s, C.DONE)
     assert int(ts.state.step_count) == 1
-    for a, b in zip(jax.tree.leaves(ts), jax.tree.leaves(ref)):
+    for a, b in zip(jax.tree.leaves(ts), jax.tree.leaves(ref), strict=False):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ts.state.grid, s.grid)
 

@@ -17,9 +17,12 @@ def _target(name):
     return C.BALL if name.startswith("KeyCorridor") else C.GOAL
 
 
-def _ours(name, n=N, seed=7):
+def _ours(name, n=N, seed=7, pooled=False):
     env = M.make(name)
-    states = batched_reset(name)(jax.random.split(jax.random.PRNGKey(seed), n))
+    if pooled:
+        states = jax.jit(env.reset_batch, static_argnums=1)(jax.random.PRNGKey(seed), n)
+    else:
+        states = batched_reset(name)(jax.random.split(jax.random.PRNGKey(seed), n))
     obs = np.asarray(jax.vmap(env.observe)(states))
     return states, [layout_stats(o, _target(name)) for o in obs]
 
@@ -33,9 +36,13 @@ def _theirs(name, n=N):
     return out
 
 
-@pytest.mark.parametrize("name", M.NAMES)
-def test_reset_distribution_matches_minigrid(name):
-    _, ours = _ours(name)
+CASES = [(n, False) for n in M.NAMES] + [(n, True) for n in M.NAMES if n.startswith("MultiRoom")]
+
+
+@pytest.mark.parametrize("name,pooled", CASES)
+def test_reset_distribution_matches_minigrid(name, pooled):
+    """`pooled` checks `Env.reset_batch` (MultiRoom's pooled restarts) instead of `vmap(reset)`."""
+    _, ours = _ours(name, pooled=pooled)
     theirs = _theirs(name)
     failures = []
     for stat in ours[0]:
@@ -48,9 +55,9 @@ def test_reset_distribution_matches_minigrid(name):
     assert not failures, f"{name}: " + "; ".join(failures)
 
 
-@pytest.mark.parametrize("name", M.NAMES)
-def test_every_layout_is_solvable(name):
-    states, stats = _ours(name, n=N, seed=11)
+@pytest.mark.parametrize("name,pooled", CASES)
+def test_every_layout_is_solvable(name, pooled):
+    states, stats = _ours(name, n=N, seed=11, pooled=pooled)
     ok = np.asarray(jax.jit(jax.vmap(is_solvable))(states))
     assert ok.all(), f"{name}: {np.flatnonzero(~ok)[:10]} unsolvable"
     assert all(s["path_len"] > 0 for s in stats)
