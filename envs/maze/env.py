@@ -27,6 +27,7 @@ class Env:
     batch_generator: Callable[[jax.Array, int], State] | None = None
 
     num_actions: int = 7
+    plan: str = "goal"  # the subgoal sequence of `bfs.optimal_steps` for this task
 
     def reset(self, key: jax.Array) -> State:
         return self.generator(key)
@@ -63,7 +64,7 @@ def _multiroom(name, mg_id, n, size, max_steps=None):
 def _keycorridor(name, mg_id, s, r):
     gen = functools.partial(keycorridor.generate, room_size=s, num_rows=r)
     side = (s - 1) * 3 + 1
-    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen)
+    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen, plan="key_door_ball")
 
 
 _ENVS = {
@@ -76,7 +77,8 @@ _ENVS = {
         _multiroom("MultiRoom-N10-S4", "", 10, 4),
         _keycorridor("KeyCorridor-S3R3", "MiniGrid-KeyCorridorS3R3-v0", 3, 3),
         _keycorridor("KeyCorridor-S6R3", "MiniGrid-KeyCorridorS6R3-v0", 6, 3),
-        Env("DoorKey-8x8", "MiniGrid-DoorKey-8x8-v0", 8, 8, 640, functools.partial(classic.doorkey, size=8)),
+        Env("DoorKey-8x8", "MiniGrid-DoorKey-8x8-v0", 8, 8, 640, functools.partial(classic.doorkey, size=8),
+            plan="key_door_goal"),
         Env("FourRooms", "MiniGrid-FourRooms-v0", 19, 19, 100, classic.fourrooms),
     ]
 }

@@ -1,0 +1,87 @@
+"""Sufficiency and ceiling of the maze skill library: a scripted policy over the oracle VFS.
+
+    python -m experiments.oracle_ceiling --episodes 1000 --json docs/oracle_ceiling.json
+
+For each of the paper's six tasks, `episodes` layouts are solved in one compiled, vmapped loop of
+oracle skill executions (the episode budget is MiniGrid's max_steps in low-level steps). Reports the
+success rate, mean low-level steps and mean BFS-optimal low-level steps (`envs.maze.bfs.optimal_steps`,
+the SPL reference) and SPL = mean(success * optimal / max(steps, optimal)).
+"""
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs.maze as M
+from envs.maze import constants as C
+from envs.maze.bfs import optimal_steps
+from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
+from vfs_jax.skills.scripted import scripted_choice
+
+
+def run_task(name: str, episodes: int, seed: int = 0, library=None) -> dict:
+    env = M.make(name)
+    library = library or default_library()
+    policy = OraclePolicy(library)
+
+    def episode(key):
+        s0 = env.reset(key)
+        opt = optimal_steps(s0, env.plan)
+
+        def more(c):
+            s, done, *_ = c
+            return ~done
+
+        def body(c):
+            s, _, steps, options, success = c
+            z = exact_values(s, library)
+            k = scripted_choice(z, s.carrying[0] == C.KEY, library)
+            r = execute(env, s, k, policy, library)
+            return r.state, r.done, steps + r.steps, options + 1, r.terminated & (r.reward > 0)
+
+        init = (s0, jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.bool_(False))
+        _, _, steps, options, success = jax.lax.while_loop(more, body, init)
+        return success, steps, options, opt
+
+    t0 = time.perf_counter()
+    out = jax.device_get(jax.jit(jax.vmap(episode))(jax.random.split(jax.random.PRNGKey(seed), episodes)))
+    secs = time.perf_counter() - t0
+    success, steps, options, opt = (np.asarray(x) for x in out)
+    spl = success * opt / np.maximum(steps, opt)
+    return {
+        "task": name, "episodes": episodes, "success": float(success.mean()),
+        "mean_steps": float(steps.mean()), "mean_steps_success": float(steps[success].mean()) if success.any() else None,
+        "mean_optimal_steps": float(opt.mean()), "spl": float(spl.mean()), "mean_skills": float(options.mean()),
+        "max_steps": env.max_steps, "seconds": secs,
+    }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--tasks", default=",".join(M.PAPER_TASKS))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    if a.episodes < 1:
+        raise SystemExit("--episodes must be >= 1")
+    rows = []
+    print("| task | success | mean steps | mean BFS-optimal steps | SPL | skills/episode | max_steps |")
+    print("|---|---|---|---|---|---|---|")
+    for name in a.tasks.split(","):
+        r = run_task(name, a.episodes, a.seed)
+        rows.append(r)
+        print(f"| {name} | {r['success']:.3f} | {r['mean_steps']:.1f} | {r['mean_optimal_steps']:.1f} | {r['spl']:.3f} "
+              f"| {r['mean_skills']:.1f} | {r['max_steps']} |", flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"device": jax.devices()[0].platform, "date": time.strftime("%Y-%m-%d"), "rows": rows}, f, indent=1)
+    return rows
+
+
+if __name__ == "__main__":
+    main()

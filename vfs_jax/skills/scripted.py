@@ -1,0 +1,33 @@
+"""A scripted high-level policy over the oracle VFS: the sufficiency check of the skill library.
+
+It reads only Z(s) (the exact skill values) and whether a key is carried, and picks the first rule
+that applies: pick up the ball; once the ball is reachable drop a carried key, then go to the ball; go
+to the goal; unlock; open; while the ball is out of reach fetch the key; else go to the nearest
+openable door. A skill counts as applicable when 0 < V < 1 (runnable, not already achieved). `experiments/oracle_ceiling.py` runs it on every maze task.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from vfs_jax.skills.library import Skill, index
+
+
+def scripted_choice(z: jax.Array, carrying_key: jax.Array, library: tuple[Skill, ...]) -> jax.Array:
+    """The skill id the script picks from the value vector `z` (float32[k])."""
+    i = lambda name: index(library, name)
+    can = lambda name: (z[i(name)] > 0) & (z[i(name)] < 1)  # runnable, not already achieved
+    ball_seen = z[i("GoTo(ball)")] > 0  # reachable, or already faced
+    rules = [
+        (can("Pickup(ball)"), i("Pickup(ball)")),
+        (ball_seen & carrying_key & can("Drop(key)"), i("Drop(key)")),
+        (can("GoTo(ball)"), i("GoTo(ball)")),
+        (can("GoTo(goal)"), i("GoTo(goal)")),
+        (can("UnlockDoor"), i("UnlockDoor")),
+        (can("OpenDoor"), i("OpenDoor")),
+        (~ball_seen & ~carrying_key & can("Pickup(key)"), i("Pickup(key)")),
+        (~ball_seen & ~carrying_key & can("GoTo(key)"), i("GoTo(key)")),
+    ]
+    choice = jnp.int32(i("GoTo(door)"))
+    for cond, skill in reversed(rules):
+        choice = jnp.where(cond, skill, choice)
+    return choice
