@@ -170,8 +170,20 @@ def exact_values(state: State, library: tuple[Skill, ...], gamma: float = GAMMA)
     """float32[k]: V*_o(s) = gamma ** n for every skill of the library (the oracle VFS)."""
     params = library_arrays(library)
 
-    def one(i):
+    def walking(i):
         done, can_run, n = skill_steps(state, params, i)
         return jnp.where(done, 1.0, jnp.where(can_run, gamma ** n.astype(jnp.float32), 0.0))
 
-    return jax.vmap(one)(jnp.arange(len(library))).astype(jnp.float32)
+    def in_place(i):
+        # Pickup, OpenDoor, UnlockDoor act from where the agent stands: no BFS needed
+        kind, obj = _param(params, "kind", i), _param(params, "obj", i)
+        done = success(state, kind, obj)
+        here = launch_mask(state, kind, obj)[state.agent_pos[0], state.agent_pos[1], state.agent_dir]
+        return jnp.where(done, 1.0, jnp.where(precondition(state, kind, obj) & here, gamma, 0.0))
+
+    values = jnp.zeros(len(library), jnp.float32)
+    for fn, ids in ((walking, [i for i, s in enumerate(library) if s.navigates]),
+                    (in_place, [i for i, s in enumerate(library) if not s.navigates])):
+        if ids:
+            values = values.at[jnp.asarray(ids)].set(jax.vmap(fn)(jnp.asarray(ids)).astype(jnp.float32))
+    return values

@@ -1,0 +1,87 @@
+"""Skill-level (SMDP) transitions per second with oracle skills, as in one high-level RL step.
+
+    python -m experiments.bench_skills --json docs/bench_skills_cpu.json
+
+Each transition computes Z(s) with the oracle critics (13 BFS maps), picks a skill with the scripted
+policy and executes it to completion (up to tau = 50 low-level steps); finished episodes restart
+from a fixed pool of layouts. Measured for the executor's `while_loop` and masked-`scan` modes.
+"""
+
+import argparse
+import json
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+
+import envs.maze as M
+from envs.maze import constants as C
+from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
+from vfs_jax.skills.scripted import scripted_choice
+
+
+def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3) -> dict:
+    env = M.make(name)
+    lib = default_library()
+    policy = OraclePolicy(lib)
+    pool = env.reset_batch(jax.random.PRNGKey(0), 256)
+    states = env.reset_batch(jax.random.PRNGKey(1), batch)
+
+    def one(s, k):
+        z = exact_values(s, lib)
+        r = execute(env, s, scripted_choice(z, s.carrying[0] == C.KEY, lib), policy, lib, mode)
+        fresh = jax.tree.map(lambda p: p[jax.random.randint(k, (), 0, 256)], pool)
+        nxt = jax.tree.map(lambda a, b: jnp.where(r.done, a, b), fresh, r.state)
+        return nxt, r.steps
+
+    def run(states, key):
+        def body(c, k):
+            s, steps = c
+            s, n = jax.vmap(one)(s, jax.random.split(k, batch))
+            return (s, steps + n.sum()), None
+
+        return jax.lax.scan(body, (states, jnp.int32(0)), jax.random.split(key, transitions))[0]
+
+    t0 = time.perf_counter()
+    f = jax.jit(run).lower(states, jax.random.PRNGKey(2)).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(f(states, jax.random.PRNGKey(2)))
+    times, low = [], 0
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        _, low = jax.block_until_ready(f(states, jax.random.PRNGKey(3 + i)))
+        times.append(time.perf_counter() - t0)
+    t = statistics.median(times)
+    return {"env": name, "batch": batch, "mode": mode, "transitions_per_s": batch * transitions / t,
+            "low_level_steps_per_s": int(low) / t, "compile_s": compile_s}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--envs", default="MultiRoom-N6,KeyCorridor-S6R3")
+    p.add_argument("--batches", default="1,1024")
+    p.add_argument("--modes", default="while,scan")
+    p.add_argument("--target", type=int, default=20000, help="transitions per timed call")
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    rows = []
+    dev = jax.devices()[0]
+    print(f"device: {dev.platform} {getattr(dev, 'device_kind', '')}, jax {jax.__version__}")
+    print("| env | batch | mode | SMDP transitions/s | low-level steps/s | compile s |\n|---|---|---|---|---|---|")
+    for name in a.envs.split(","):
+        for b in (int(x) for x in a.batches.split(",")):
+            for mode in a.modes.split(","):
+                r = bench(name, b, max(4, min(200, a.target // b)), mode)
+                rows.append(r)
+                print(f"| {name} | {b} | {mode} | {r['transitions_per_s']:,.0f} | {r['low_level_steps_per_s']:,.0f} "
+                      f"| {r['compile_s']:.1f} |", flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"device": f"{dev.platform} {getattr(dev, 'device_kind', '')}", "date": time.strftime("%Y-%m-%d"),
+                       "jax": jax.__version__, "rows": rows}, f, indent=1)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
