@@ -54,7 +54,8 @@ def run_task(name: str, episodes: int, seed: int = 0, library=None) -> dict:
     spl = success * opt / np.maximum(steps, opt)
     return {
         "task": name, "episodes": episodes, "success": float(success.mean()),
-        "mean_steps": float(steps.mean()), "mean_steps_success": float(steps[success].mean()) if success.any() else None,
+        "mean_steps": float(steps.mean()),
+        "mean_steps_success": float(steps[success].mean()) if success.any() else None,
         "mean_optimal_steps": float(opt.mean()), "spl": float(spl.mean()), "mean_skills": float(options.mean()),
         "max_steps": env.max_steps, "seconds": secs,
     }
@@ -79,7 +80,8 @@ def main(argv=None):
               f"| {r['mean_skills']:.1f} | {r['max_steps']} |", flush=True)
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"device": jax.devices()[0].platform, "date": time.strftime("%Y-%m-%d"), "rows": rows}, f, indent=1)
+            meta = {"device": jax.devices()[0].platform, "date": time.strftime("%Y-%m-%d"), "jax": jax.__version__}
+            json.dump({**meta, "rows": rows}, f, indent=1)
     return rows
 
 

@@ -32,7 +32,9 @@ def from_minigrid(env) -> State:
         for j in range(env.grid.height):
             obj = env.grid.get(i, j)
             if isinstance(obj, Box) and obj.contains is not None:
-                raise ValueError(f"from_minigrid: the box at {(i, j)} contains an object; only empty boxes are supported")
+                raise ValueError(
+                    f"from_minigrid: the box at {(i, j)} contains an object; only empty boxes are supported"
+                )
     carrying = np.zeros(2, np.uint8)
     if env.carrying is not None:
         if isinstance(env.carrying, Box) and env.carrying.contains is not None:

@@ -114,7 +114,8 @@ def events(before: np.ndarray, after: np.ndarray, carried_before, carried_after,
         out.append(f"pickup_{carried_after.type}")
     if carried_before is not None and carried_after is None:
         out.append("drop")
-    if action == C.FORWARD and np.array_equal(np.argwhere(before[..., 0] == C.AGENT), np.argwhere(after[..., 0] == C.AGENT)):
+    agent_before, agent_after = np.argwhere(before[..., 0] == C.AGENT), np.argwhere(after[..., 0] == C.AGENT)
+    if action == C.FORWARD and np.array_equal(agent_before, agent_after):
         out.append("blocked_forward")
     if term and reward > 0:
         out.append("success")

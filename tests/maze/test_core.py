@@ -79,7 +79,8 @@ def test_toggle_doors():
 def test_locked_door_needs_key_of_its_colour():
     g = room()
     g[2, 1] = (C.DOOR, C.RED, C.LOCKED)
-    for carrying, opens in [((0, 0), False), ((C.KEY, C.BLUE), False), ((C.BALL, C.RED), False), ((C.KEY, C.RED), True)]:
+    cases = [((0, 0), False), ((C.KEY, C.BLUE), False), ((C.BALL, C.RED), False), ((C.KEY, C.RED), True)]
+    for carrying, opens in cases:
         s = step(state_of(g, carrying=carrying), C.TOGGLE).state
         assert tuple(np.asarray(s.grid[2, 1])) == (C.DOOR, C.RED, C.OPEN if opens else C.LOCKED)
         assert tuple(np.asarray(s.carrying)) == carrying  # the key is kept, as in MiniGrid

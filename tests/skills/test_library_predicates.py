@@ -7,8 +7,7 @@ import pytest
 
 from envs.maze import constants as C
 from tests.maze.test_core import room, state_of
-from vfs_jax.skills import Skill, default_library, exact_values, index, initiation
-from vfs_jax.skills import oracle
+from vfs_jax.skills import Skill, default_library, exact_values, index, initiation, oracle
 
 LIB = default_library()
 values = jax.jit(lambda s: exact_values(s, LIB))

@@ -3,7 +3,8 @@
 It reads only Z(s) (the exact skill values) and whether a key is carried, and picks the first rule
 that applies: pick up the ball; once the ball is reachable drop a carried key, then go to the ball; go
 to the goal; unlock; open; while the ball is out of reach fetch the key; else go to the nearest
-openable door. A skill counts as applicable when 0 < V < 1 (runnable, not already achieved). `experiments/oracle_ceiling.py` runs it on every maze task.
+openable door. A skill counts as applicable when 0 < V < 1 (runnable, not already achieved).
+`experiments/oracle_ceiling.py` runs it on every maze task.
 """
 
 import jax
