@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 
 import envs.maze as M
-from envs.maze import constants as C
 from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
 from vfs_jax.skills.scripted import scripted_choice
 
@@ -30,7 +29,7 @@ def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3) 
 
     def one(s, k):
         z = exact_values(s, lib)
-        r = execute(env, s, scripted_choice(z, s.carrying[0] == C.KEY, lib), policy, lib, mode)
+        r = execute(env, s, scripted_choice(z, lib), policy, lib, mode)
         fresh = jax.tree.map(lambda p: p[jax.random.randint(k, (), 0, 256)], pool)
         nxt = jax.tree.map(lambda a, b: jnp.where(r.done, a, b), fresh, r.state)
         return nxt, r.steps

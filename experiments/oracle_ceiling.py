@@ -17,7 +17,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs.maze as M
-from envs.maze import constants as C
 from envs.maze.bfs import optimal_steps
 from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
 from vfs_jax.skills.scripted import scripted_choice
@@ -39,7 +38,7 @@ def run_task(name: str, episodes: int, seed: int = 0, library=None) -> dict:
         def body(c):
             s, _, steps, options, success = c
             z = exact_values(s, library)
-            k = scripted_choice(z, s.carrying[0] == C.KEY, library)
+            k = scripted_choice(z, library)
             r = execute(env, s, k, policy, library)
             return r.state, r.done, steps + r.steps, options + 1, r.terminated & (r.reward > 0)
 

@@ -9,7 +9,6 @@ import jax
 import numpy as np
 
 import envs.maze as M
-from envs.maze import constants as C
 from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
 from vfs_jax.skills.scripted import scripted_choice
 
@@ -23,7 +22,7 @@ def rollout(task: str, seed: int, max_skills: int = 30):
     frames = []
     for _ in range(max_skills):
         z = values(s)
-        k = int(scripted_choice(z, s.carrying[0] == C.KEY, lib))
+        k = int(scripted_choice(z, lib))
         frames.append((np.asarray(env.render(s, 16)), np.asarray(z), lib[k].name))
         r = ex(s, k)
         s = r.state

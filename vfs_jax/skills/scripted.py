@@ -1,6 +1,6 @@
 """A scripted high-level policy over the oracle VFS: the sufficiency check of the skill library.
 
-It reads only Z(s) (the exact skill values) and whether a key is carried, and picks the first rule
+It reads only Z(s) (the exact skill values; V(Pickup(key)) = 1 says a key is carried) and picks the first rule
 that applies: pick up the ball; once the ball is reachable drop a carried key, then go to the ball; go
 to the goal; unlock; open; while the ball is out of reach fetch the key; else go to the nearest
 openable door. A skill counts as applicable when 0 < V < 1 (runnable, not already achieved).
@@ -13,9 +13,10 @@ import jax.numpy as jnp
 from vfs_jax.skills.library import Skill, index
 
 
-def scripted_choice(z: jax.Array, carrying_key: jax.Array, library: tuple[Skill, ...]) -> jax.Array:
-    """The skill id the script picks from the value vector `z` (float32[k])."""
+def scripted_choice(z: jax.Array, library: tuple[Skill, ...]) -> jax.Array:
+    """The skill id the script picks from the value vector `z` (float32[k]) alone."""
     i = lambda name: index(library, name)
+    carrying_key = z[i("Pickup(key)")] >= 1.0  # Pickup(key) has succeeded: the key is in hand
     can = lambda name: (z[i(name)] > 0) & (z[i(name)] < 1)  # runnable, not already achieved
     ball_seen = z[i("GoTo(ball)")] > 0  # reachable, or already faced
     rules = [
