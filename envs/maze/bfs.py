@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.maze import constants as C
+from envs.maze.grid import front_cells, shift
 from envs.maze.state import State
 
 UNREACHED = jnp.iinfo(jnp.int32).max
@@ -54,18 +55,12 @@ def _pose_costs(grid, init, passable, closed_door):
     """int32[W, H, 4]: fewest low-level actions to each pose from the `init` costs, on a static grid.
     Moving into a closed door costs 2 (toggle, then forward); locked doors count as walls."""
     dirs = C.DIR_TO_VEC
-    w, h = grid.shape[:2]
-
-    def shift_from(a, dx, dy, fill):
-        # b[x, y] = a[x - dx, y - dy]: the pose one step behind
-        p = jnp.pad(a, ((1, 1), (1, 1)), constant_values=fill)
-        return jax.lax.dynamic_slice(p, (1 - dx, 1 - dy), (w, h))
-
     enter = jnp.where(passable, 1, jnp.where(closed_door, 2, UNREACHED))
 
     def body(c):
         cost, _ = c
-        moved = jnp.stack([shift_from(cost[..., i], int(dx), int(dy), UNREACHED) for i, (dx, dy) in enumerate(dirs)], 2)
+        # arriving at (x, y) facing d comes from the pose one step behind, (x - dx, y - dy)
+        moved = jnp.stack([shift(cost[..., i], -int(dx), -int(dy), UNREACHED) for i, (dx, dy) in enumerate(dirs)], 2)
         moved = jnp.where((moved < UNREACHED) & (enter < UNREACHED)[..., None], moved + enter[..., None], UNREACHED)
         turned = jnp.minimum(jnp.roll(cost, 1, axis=2), jnp.roll(cost, -1, axis=2))
         turned = jnp.where(turned < UNREACHED, turned + 1, UNREACHED)
@@ -77,11 +72,7 @@ def _pose_costs(grid, init, passable, closed_door):
 
 def _facing(grid, pred):
     """bool[W, H, 4]: poses whose front cell satisfies `pred(cell)`."""
-    out = []
-    for dx, dy in C.DIR_TO_VEC:
-        p = jnp.pad(grid, ((1, 1), (1, 1), (0, 0)), constant_values=0)
-        out.append(pred(jax.lax.dynamic_slice(p, (1 + int(dx), 1 + int(dy), 0), grid.shape)))
-    return jnp.stack(out, 2)
+    return pred(front_cells(grid))
 
 
 PLANS = ("goal", "key_door_goal", "key_door_ball")

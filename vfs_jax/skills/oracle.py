@@ -12,6 +12,7 @@ import numpy as np
 
 from envs.maze import constants as C
 from envs.maze.core import can_overlap
+from envs.maze.grid import front_cells, per_direction, shift
 from envs.maze.state import State
 from vfs_jax.skills.library import GAMMA, KINDS, Skill
 
@@ -40,24 +41,6 @@ def final_action(kind: str, obj: int) -> int:
     if kind == "goto":
         return C.FORWARD if obj == C.GOAL else -1
     return {"pickup": C.PICKUP, "drop": C.DROP, "open": C.TOGGLE, "unlock": C.TOGGLE}[kind]
-
-
-def _shift(a, dx, dy, fill):
-    """b[x, y] = a[x + dx, y + dy] (fill outside the grid)."""
-    w, h = a.shape[:2]
-    p = jnp.pad(a, ((1, 1), (1, 1)) + ((0, 0),) * (a.ndim - 2), constant_values=fill)
-    return jax.lax.dynamic_slice(p, (1 + dx, 1 + dy) + (0,) * (a.ndim - 2), a.shape)
-
-
-def front_cells(grid):
-    """uint8[W, H, 4, 3]: the encoded cell in front of every pose (x, y, dir); outside is a wall."""
-    wall = jnp.array([C.WALL, C.GREY, 0], jnp.uint8)
-    cells = []
-    for dx, dy in C.DIR_TO_VEC:
-        p = jnp.pad(grid, ((1, 1), (1, 1), (0, 0)))
-        p = p.at[0].set(wall).at[-1].set(wall).at[:, 0].set(wall).at[:, -1].set(wall)
-        cells.append(jax.lax.dynamic_slice(p, (1 + int(dx), 1 + int(dy), 0), grid.shape))
-    return jnp.stack(cells, axis=2)
 
 
 def nav_passable(grid):
@@ -93,11 +76,8 @@ def _drop_spots(grid):
     the empty cell in front touches no door."""
     t = grid[..., 0]
     door = t == C.DOOR
-    near_door = door | _shift(door, 1, 0, False) | _shift(door, -1, 0, False) | _shift(door, 0, 1, False) | _shift(
-        door, 0, -1, False)
-    free = (t == C.EMPTY) & ~near_door
-    front_free = jnp.stack([_shift(free, int(dx), int(dy), False) for dx, dy in C.DIR_TO_VEC], axis=2)
-    return front_free & ~door[..., None]
+    near_door = door | jnp.any(per_direction(door, False), axis=2)
+    return per_direction((t == C.EMPTY) & ~near_door, False) & ~door[..., None]
 
 
 def precondition(state: State, kind, obj):
@@ -128,10 +108,10 @@ def distance_map(state: State, kind, obj, iters: int):
     launch = launch_mask(state, kind, obj)
     passable = nav_passable(state.grid)
     # moving forward from (x, y, d) needs the cell in front to be passable
-    fwd_ok = jnp.stack([_shift(passable, int(dx), int(dy), False) for dx, dy in C.DIR_TO_VEC], axis=2)
+    fwd_ok = per_direction(passable, False)
 
     def relax(_, d):
-        fwd = jnp.stack([_shift(d[..., i], int(dx), int(dy), INF) for i, (dx, dy) in enumerate(C.DIR_TO_VEC)], 2)
+        fwd = jnp.stack([shift(d[..., i], int(dx), int(dy), INF) for i, (dx, dy) in enumerate(C.DIR_TO_VEC)], 2)
         fwd = jnp.where(fwd_ok, fwd, INF)
         turn = jnp.minimum(jnp.roll(d, 1, axis=2), jnp.roll(d, -1, axis=2))
         return jnp.minimum(d, jnp.minimum(fwd, turn) + 1)
