@@ -40,17 +40,18 @@ def _select(done, new, old):
 class AutoReset:
     env: Env
     mode: str = "pool"
-    pool_size: int = 4096
+    pool_size: int = 4096  # a multiple of `refresh`
     refresh: int = 16
     period: int = 1
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"AutoReset.mode must be one of {MODES}, got {self.mode!r}")
-        if self.pool_size < 1 or not 1 <= self.refresh <= self.pool_size or self.period < 1:
+        if (self.pool_size < 1 or not 1 <= self.refresh <= self.pool_size or self.pool_size % self.refresh
+                or self.period < 1):
             raise ValueError(
-                "AutoReset needs pool_size >= 1, 1 <= refresh <= pool_size and period >= 1, got "
-                f"pool_size={self.pool_size}, refresh={self.refresh}, period={self.period}"
+                "AutoReset needs pool_size >= 1, 1 <= refresh <= pool_size, pool_size a multiple of refresh "
+                f"and period >= 1, got pool_size={self.pool_size}, refresh={self.refresh}, period={self.period}"
             )
 
     @classmethod
@@ -59,7 +60,7 @@ class AutoReset:
         many layouts as episodes can end meanwhile (`batch * period / max_steps`, rounded up)."""
         period = max(period, -(-env.max_steps // batch_size))
         refresh = max(1, -(-batch_size * period // env.max_steps))
-        return cls(env, mode, pool_size=max(1024, 4 * refresh), refresh=refresh, period=period)
+        return cls(env, mode, pool_size=refresh * max(4, -(-1024 // refresh)), refresh=refresh, period=period)
 
     def reset(self, key: jax.Array, batch_size: int) -> AutoResetState:
         k_env, k_pool, key = jax.random.split(key, 3)
@@ -69,10 +70,14 @@ class AutoReset:
             jnp.int32(0), key,
         )
 
-    def _refresh(self, pool, cursor, key):
-        slots = (cursor + jnp.arange(self.refresh)) % self.pool_size
-        new = self.env.reset_batch(key, self.refresh)
-        return jax.tree.map(lambda p, n: p.at[slots].set(n), pool, new), (cursor + self.refresh) % self.pool_size
+    def _refresh(self, pool, cursor, key, now):
+        """Every `period` steps, overwrite the `refresh` contiguous slots at `cursor` with new layouts.
+        Only the chunk passes through the `lax.cond`, and a dynamic-update-slice (not a scatter, not a
+        cond over the whole pool) lets XLA update the pool in place instead of copying it every step."""
+        old = jax.tree.map(lambda p: jax.lax.dynamic_slice_in_dim(p, cursor, self.refresh, 0), pool)
+        chunk = jax.lax.cond(now, lambda: self.env.reset_batch(key, self.refresh), lambda: old)
+        pool = jax.tree.map(lambda p, n: jax.lax.dynamic_update_slice_in_dim(p, n, cursor, 0), pool, chunk)
+        return pool, jnp.where(now, (cursor + self.refresh) % self.pool_size, cursor)
 
     def step(self, s: AutoResetState, actions: jax.Array) -> tuple[AutoResetState, Timestep]:
         """Step every env; done ones restart. The Timestep carries the step's reward and flags and the
@@ -82,14 +87,10 @@ class AutoReset:
         key, k_pick, k_gen = jax.random.split(s.key, 3)
         pool, cursor = s.pool, s.cursor
         if self.mode == "pool":
+            # refresh first, then read: the pool is written in place before the gather reads it
+            pool, cursor = self._refresh(pool, cursor, k_gen, s.t % self.period == self.period - 1)
             idx = jax.random.randint(k_pick, (batch,), 0, self.pool_size)
-            fresh = jax.tree.map(lambda p: p[idx], pool)
-            pool, cursor = jax.lax.cond(
-                s.t % self.period == self.period - 1,
-                lambda: self._refresh(pool, cursor, k_gen),
-                lambda: (pool, cursor),
-            )
+            env_state = _select(ts.done, jax.tree.map(lambda p: p[idx], pool), ts.state)
         else:
-            fresh = self.env.reset_batch(k_gen, batch)
-        env_state = _select(ts.done, fresh, ts.state)
+            env_state = _select(ts.done, self.env.reset_batch(k_gen, batch), ts.state)
         return AutoResetState(env_state, pool, cursor, s.t + 1, key), ts.replace(state=env_state)
