@@ -80,3 +80,10 @@ def test_optimal_steps_equal_exhaustive_search(name):
 def test_optimal_steps_rejects_unknown_plan():
     with pytest.raises(ValueError, match="plan"):
         optimal_steps(M.make("DoorKey-8x8").reset(jax.random.PRNGKey(0)), "teleport")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", M.PAPER_TASKS)
+def test_scripted_ceiling_full_size(name):
+    """The issue's bar at full size: >= 99% of 1000 layouts (`make test-slow`, not run by CI)."""
+    assert run_task(name, episodes=1000, seed=0)["success"] >= 0.99
