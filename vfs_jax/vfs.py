@@ -13,6 +13,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs.maze import constants as C
+from envs.maze.core import observe
 from envs.maze.state import State
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import exact_values
@@ -25,8 +26,7 @@ class SkillObs:
 
 
 def skill_obs(state: State) -> SkillObs:
-    from envs.maze.core import observe
-
+    """What a skill critic sees of a state."""
     return SkillObs(image=observe(state), carrying=state.carrying)
 
 

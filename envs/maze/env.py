@@ -7,6 +7,7 @@ from typing import Callable
 import jax
 
 from envs.maze import classic, core, keycorridor, multiroom
+from envs.maze.render import render as render_state
 from envs.maze.state import State, Timestep
 
 
@@ -45,9 +46,7 @@ class Env:
         return core.observe(state)
 
     def render(self, state: State, tile_size: int = 32) -> jax.Array:
-        from envs.maze.render import render
-
-        return render(state, tile_size)
+        return render_state(state, tile_size)
 
     @property
     def obs_shape(self) -> tuple[int, int, int]:

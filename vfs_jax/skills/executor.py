@@ -36,11 +36,11 @@ class OraclePolicy:
 
     def begin(self, state, skill):
         p = oracle.library_arrays(self.library)
-        kind, obj = oracle._param(p, "kind", skill), oracle._param(p, "obj", skill)
+        kind, obj = oracle.param(p, "kind", skill), oracle.param(p, "obj", skill)
         return oracle.distance_map(state, kind, obj, int(p["tau"].max()))
 
     def act(self, ctx, state, skill):
-        final = oracle._param(oracle.library_arrays(self.library), "final", skill)
+        final = oracle.param(oracle.library_arrays(self.library), "final", skill)
         return oracle.oracle_action(state, ctx, final)
 
 
@@ -66,7 +66,7 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
     if mode not in ("while", "scan"):
         raise ValueError(f"execute: mode must be 'while' or 'scan', got {mode!r}")
     p = oracle.library_arrays(library)
-    kind, obj, tau = (oracle._param(p, k, skill) for k in ("kind", "obj", "tau"))
+    kind, obj, tau = (oracle.param(p, k, skill) for k in ("kind", "obj", "tau"))
     runs = initiation(state, library, skill)
     ctx = policy.begin(state, skill)
     zero = jnp.zeros((), jnp.int32)

@@ -32,7 +32,8 @@ def library_arrays(library: tuple[Skill, ...]) -> dict:
     }
 
 
-def _param(params, name, skill):
+def param(params: dict, name: str, skill) -> jax.Array:
+    """One field of `library_arrays` for a (possibly traced) skill id."""
     return jnp.asarray(params[name])[skill]
 
 
@@ -136,12 +137,12 @@ def oracle_action(state: State, dist, final):
 
 def skill_steps(state: State, params: dict, skill):
     """(already succeeded, can run, n): the oracle's step count n for skill id `skill`."""
-    kind, obj, tau = (_param(params, k, skill) for k in ("kind", "obj", "tau"))
+    kind, obj, tau = (param(params, k, skill) for k in ("kind", "obj", "tau"))
     done = success(state, kind, obj)
     dist = distance_map(state, kind, obj, int(params["tau"].max()))
     nav = dist[state.agent_pos[0], state.agent_pos[1], state.agent_dir]
-    n = nav + (_param(params, "final", skill) >= 0).astype(jnp.int32)
-    reach = jnp.where(_param(params, "navigates", skill), nav < INF, nav == 0)
+    n = nav + (param(params, "final", skill) >= 0).astype(jnp.int32)
+    reach = jnp.where(param(params, "navigates", skill), nav < INF, nav == 0)
     can_run = ~done & precondition(state, kind, obj) & reach & (n <= tau)
     return done, can_run, jnp.where(done, 0, n)
 
@@ -156,7 +157,7 @@ def exact_values(state: State, library: tuple[Skill, ...], gamma: float = GAMMA)
 
     def in_place(i):
         # Pickup, OpenDoor, UnlockDoor act from where the agent stands: no BFS needed
-        kind, obj = _param(params, "kind", i), _param(params, "obj", i)
+        kind, obj = param(params, "kind", i), param(params, "obj", i)
         done = success(state, kind, obj)
         here = launch_mask(state, kind, obj)[state.agent_pos[0], state.agent_pos[1], state.agent_dir]
         return jnp.where(done, 1.0, jnp.where(precondition(state, kind, obj) & here, gamma, 0.0))
