@@ -1,0 +1,29 @@
+"""Batched MJX table-top manipulation (paper §6): an arm with a suction cup, ten objects, MoveANearB skills.
+
+    env = envs.manip.make("Tabletop-O5")
+    state = env.reset(key)                       # State pytree (mjx.Data inside), static shapes
+    state = env.step_control(state, action)      # 7 joint targets + suction, `substeps` physics steps
+    state, info = env.step(state, skill)         # one MoveANearB skill (0..89), a fixed control budget
+    obs = env.observe(state)                     # privileged state; env.render(state) -> RGB-D image
+
+Importing this package turns off XLA:CPU's new fusion emitters (XLA_FLAGS) unless set otherwise: with
+them, MJX kinematics of the 7-link chain ran 20x slower on the CPU (measured, jax 0.10.2).
+"""
+
+import os
+
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+
+from envs.manip.core import State  # noqa: E402
+from envs.manip.env import NAMES, Env, EnvConfig, Obs, make  # noqa: E402
+from envs.manip.objects import NAMES as OBJECT_NAMES  # noqa: E402
+from envs.manip.objects import OBJECTS, object_index  # noqa: E402
+from envs.manip.scene import SceneConfig  # noqa: E402
+from envs.manip.skills import N_SKILLS, SkillInfo, skill_index, skill_name, skill_objects  # noqa: E402
+
+__all__ = [
+    "Env", "EnvConfig", "N_SKILLS", "NAMES", "OBJECTS", "OBJECT_NAMES", "Obs", "SceneConfig", "SkillInfo", "State",
+    "make", "object_index", "skill_index", "skill_name", "skill_objects",
+]
+from envs.manip.gym import ManipGymEnv  # noqa: E402,F401

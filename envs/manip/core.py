@@ -1,0 +1,163 @@
+"""Batched MJX physics for the table top: the state pytree, the control-level step and the suction cup.
+
+`Physics` holds what is static (the C model, its MJX copy, body/joint indices); `State` is the pytree
+that changes. A control step holds the 7 joint targets for `substeps` physics steps; the eighth control
+is the suction command. Switching suction on welds the cup to the object under it (if its top face is
+within reach), at the relative pose it has then, by writing that pose into the weld's `eq_data` -- so
+`eq_data` lives in the state, one per env, and is swapped into the model for each physics step.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from envs.manip import arm
+from envs.manip.objects import DISTRACTOR, OBJECTS
+
+N_OBJECTS = len(OBJECTS)
+GRIP_XY = 0.6  # the cup grips if its centre is within this fraction of the object's footprint radius ...
+GRIP_Z = (-0.02, 0.015)  # ... and the top face lies this far below/above the cup face (metres)
+
+
+@struct.dataclass
+class State:
+    """One scene. `present[i]`: object i is on the table; `held`: the gripped object or -1."""
+
+    data: mjx.Data
+    weld: jax.Array  # f32[N_OBJECTS, mjNEQDATA]: per-object weld eq_data (only the active one matters)
+    present: jax.Array  # bool[N_OBJECTS]
+    held: jax.Array  # int32 scalar
+    steps: jax.Array  # int32: control steps taken
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Physics:
+    """The compiled scene and the indices the step needs; hashable by identity (a static jit argument)."""
+
+    model: mujoco.MjModel
+    substeps: int = 20
+
+    def __post_init__(self):
+        m = self.model
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        object.__setattr__(self, "mx", mjx.put_model(m))
+        object.__setattr__(self, "cup_body", mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "suction"))
+        object.__setattr__(self, "tcp_site", mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp"))
+        names = [o.name for o in OBJECTS] + [f"distractor{j}" for j in range(self.n_distractors)]
+        bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in names])
+        object.__setattr__(self, "bodies", bodies)
+        object.__setattr__(self, "geoms", np.array([m.body_geomadr[b] for b in bodies]))
+        object.__setattr__(self, "qadr", np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in bodies]))
+        object.__setattr__(self, "vadr", np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in bodies]))
+
+    @property
+    def n_distractors(self) -> int:
+        return self.model.nbody - 1 - 1 - len(arm.LINKS) - 1 - N_OBJECTS  # world, pedestal, links, cup
+
+    @property
+    def dt(self) -> float:
+        """Seconds per control step."""
+        return self.substeps * float(self.model.opt.timestep)
+
+
+def object_pos(phys: Physics, data: mjx.Data) -> jax.Array:
+    """World positions [N, 3] of the objects' centres (task objects, then distractors)."""
+    return data.xpos[phys.bodies]
+
+
+def object_quat(phys: Physics, data: mjx.Data) -> jax.Array:
+    return data.xquat[phys.bodies]
+
+
+def _half_extent_z(phys: Physics, data: mjx.Data) -> jax.Array:
+    """Half of each object's vertical extent in its current orientation (axis-aligned bound)."""
+    specs = list(OBJECTS) + [DISTRACTOR] * phys.n_distractors
+    rows = []
+    for spec, g in zip(specs, phys.geoms, strict=False):
+        r = data.geom_xmat[g]
+        if spec.shape == "box":
+            rows.append(jnp.abs(r[2]) @ jnp.asarray(spec.size))
+        elif spec.shape == "sphere":
+            rows.append(jnp.asarray(spec.size[0]))
+        else:
+            rows.append(spec.size[0] + spec.size[1] * jnp.abs(r[2, 2]))
+    return jnp.stack(rows)
+
+
+def top_z(phys: Physics, data: mjx.Data) -> jax.Array:
+    """Height of each object's top [N]."""
+    return object_pos(phys, data)[:, 2] + _half_extent_z(phys, data)
+
+
+def bottom_z(phys: Physics, data: mjx.Data) -> jax.Array:
+    return object_pos(phys, data)[:, 2] - _half_extent_z(phys, data)
+
+
+def tcp_pos(phys: Physics, data: mjx.Data) -> jax.Array:
+    return data.site_xpos[phys.tcp_site]
+
+
+def _quat_inv(q):
+    return q * jnp.array([1.0, -1.0, -1.0, -1.0])
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return jnp.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def grip_candidate(phys: Physics, state: State) -> jax.Array:
+    """The object the cup would grip now, or -1 (present, under the cup centre, top face at the cup face)."""
+    d = state.data
+    tcp = tcp_pos(phys, d)
+    pos = object_pos(phys, d)[:N_OBJECTS]
+    radius = jnp.array([o.radius for o in OBJECTS])
+    xy_ok = jnp.linalg.norm(pos[:, :2] - tcp[:2], axis=-1) < GRIP_XY * radius
+    gap = top_z(phys, d)[:N_OBJECTS] - tcp[2]
+    ok = state.present & xy_ok & (gap > GRIP_Z[0]) & (gap < GRIP_Z[1])
+    return jnp.where(ok.any(), jnp.argmax(ok), -1)
+
+
+def _suction(phys: Physics, state: State, on: jax.Array) -> State:
+    """Switch the weld: grip the candidate when turned on with nothing held, release everything when off."""
+    d = state.data
+    cand = grip_candidate(phys, state)
+    grab = on & (state.held < 0) & (cand >= 0)
+    held = jnp.where(on, jnp.where(grab, cand, state.held), -1)
+    i = jnp.maximum(cand, 0)
+    body = jnp.asarray(phys.bodies[:N_OBJECTS])[i]
+    cup_q, obj_q = d.xquat[phys.cup_body], d.xquat[body]
+    relpos = d.xmat[phys.cup_body].T @ (d.xpos[body] - d.xpos[phys.cup_body])
+    row = jnp.concatenate([jnp.zeros(3), relpos, _quat_mul(_quat_inv(cup_q), obj_q), jnp.ones(1)])
+    row = jnp.zeros(state.weld.shape[1]).at[:11].set(row)  # [anchor, relpos, relquat, torquescale, pad]
+    weld = jnp.where(grab, state.weld.at[i].set(row), state.weld)
+    active = jnp.arange(N_OBJECTS) == held
+    data = d.replace(eq_active=active)
+    return state.replace(data=data, weld=weld, held=held)
+
+
+def physics_step(phys: Physics, state: State) -> State:
+    """One MJX step with this env's weld poses."""
+    model = phys.mx.replace(eq_data=state.weld)
+    return state.replace(data=mjx.step(model, state.data))
+
+
+def step(phys: Physics, state: State, action: jax.Array) -> State:
+    """Control step: action f32[8] = 7 joint-angle targets (clipped to the range) + suction (on if > 0.5)."""
+    lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
+    state = _suction(phys, state, action[7] > 0.5)
+    state = state.replace(data=state.data.replace(ctrl=jnp.clip(action[:7], lo, hi)))
+    state = jax.lax.fori_loop(0, phys.substeps, lambda _, s: physics_step(phys, s), state)
+    return state.replace(steps=state.steps + 1)

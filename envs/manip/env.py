@@ -1,0 +1,131 @@
+"""The manipulation registry and the functional env object returned by `envs.manip.make(name)`."""
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from flax import struct
+
+from envs.manip import core, goals, layout, render, skills
+from envs.manip.scene import SceneConfig, build
+
+
+@struct.dataclass
+class Obs:
+    """The privileged state: object poses (task objects, then distractors), who is on the table, the arm."""
+
+    object_pos: jax.Array  # f32[N, 3]
+    object_quat: jax.Array  # f32[N, 4]
+    present: jax.Array  # bool[10]
+    held: jax.Array  # int32: gripped task object or -1
+    tcp_pos: jax.Array  # f32[3]
+    joints: jax.Array  # f32[7]
+
+    def vector(self) -> jax.Array:
+        """A flat f32 vector of the task objects' state (the 'oracle state' baseline's input)."""
+        n = goals.N
+        held = jax.nn.one_hot(self.held, n)
+        pos = jnp.where(self.present[:, None], self.object_pos[:n], 0.0)
+        return jnp.concatenate([pos.ravel(), self.present.astype(jnp.float32), held, self.tcp_pos])
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Static task options. Defaults are the paper's O5 task with no distractors."""
+
+    n_on_table: int = 5
+    substeps: int = 20  # physics steps (of 10 ms) per control step
+    arm_noise: float = 0.0  # uniform noise (rad) on the initial joint angles: the arm-pose distractor
+    image_size: int = 64
+    scene: SceneConfig = SceneConfig()
+
+    def __post_init__(self):
+        if not 2 <= self.n_on_table <= goals.N:
+            raise ValueError(f"EnvConfig.n_on_table must be in 2..{goals.N}, got {self.n_on_table}")
+        if self.substeps < 1:
+            raise ValueError(f"EnvConfig.substeps must be >= 1, got {self.substeps}")
+        if not 0.0 <= self.arm_noise <= 0.5:
+            raise ValueError(f"EnvConfig.arm_noise must be in [0, 0.5] rad, got {self.arm_noise}")
+        if not 8 <= self.image_size <= 256:
+            raise ValueError(f"EnvConfig.image_size must be in 8..256, got {self.image_size}")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Env:
+    """A table-top task: pure `reset`, `step` (skill level), `step_control`, `observe`, `render`, goals.
+
+    Hashable by identity, so it can be a static argument of `jax.jit`; all methods jit/vmap.
+    """
+
+    name: str
+    config: EnvConfig
+
+    num_skills: int = skills.N_SKILLS
+
+    @functools.cached_property
+    def physics(self) -> core.Physics:
+        return core.Physics(build(self.config.scene), substeps=self.config.substeps)
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.physics.model
+
+    @functools.cached_property
+    def _rays(self):
+        return render.camera_rays(self.model, self.config.image_size)
+
+    def reset(self, key: jax.Array) -> core.State:
+        return layout.initial_state(self.physics, key, self.config.n_on_table, self.config.arm_noise)
+
+    def step_control(self, state: core.State, action: jax.Array) -> core.State:
+        """One control step: action f32[8] = 7 joint targets + suction command."""
+        return core.step(self.physics, state, action)
+
+    def step(self, state: core.State, skill: jax.Array) -> tuple[core.State, skills.SkillInfo]:
+        """One MoveANearB skill (id 0..89, `skills.skill_index`); a no-op if A or B is absent."""
+        return skills.execute(self.physics, state, skill)
+
+    def observe(self, state: core.State) -> Obs:
+        p, d = self.physics, state.data
+        return Obs(object_pos=core.object_pos(p, d), object_quat=core.object_quat(p, d), present=state.present,
+                   held=state.held, tcp_pos=core.tcp_pos(p, d), joints=d.qpos[:7])
+
+    def render(self, state: core.State) -> tuple[jax.Array, jax.Array]:
+        """RGB uint8[S, S, 3] and depth f32[S, S] from the overhead camera, in JAX."""
+        return render.render(self.physics.mx, state.data, self._rays)
+
+    def near(self, state: core.State) -> jax.Array:
+        """bool[10, 10] near-relations of the task objects (`goals.NEAR`)."""
+        xy = core.object_pos(self.physics, state.data)[: goals.N, :2]
+        return goals.near_matrix(xy, state.present)
+
+    def sample_goal(self, key: jax.Array, state: core.State) -> tuple[jax.Array, jax.Array]:
+        return goals.sample_goal(key, state.present)
+
+    def goal_reached(self, state: core.State, must: jax.Array) -> jax.Array:
+        xy = core.object_pos(self.physics, state.data)[: goals.N, :2]
+        return goals.satisfied(must, xy, state.present)
+
+    def sample_task(self, key: jax.Array) -> tuple[core.State, jax.Array, jax.Array]:
+        """A random start-goal configuration: (state, goal kind, must[10, 10])."""
+        k1, k2 = jax.random.split(key)
+        state = self.reset(k1)
+        kind, must = self.sample_goal(k2, state)
+        return state, kind, must
+
+
+_TASKS = {"Tabletop-O5": EnvConfig(n_on_table=5), "Tabletop-O10": EnvConfig(n_on_table=10)}
+NAMES = tuple(_TASKS)
+
+
+def make(name: str, **overrides) -> Env:
+    """A task by name; keyword overrides replace EnvConfig fields (scene options via `scene=SceneConfig(...)`)."""
+    if name not in _TASKS:
+        raise ValueError(f"unknown manipulation task {name!r}; allowed: {', '.join(NAMES)}")
+    fields = {f.name for f in dataclasses.fields(EnvConfig)}
+    bad = set(overrides) - fields
+    if bad:
+        raise ValueError(f"unknown EnvConfig field(s) {sorted(bad)}; allowed: {sorted(fields)}")
+    return Env(name, dataclasses.replace(_TASKS[name], **overrides))

@@ -1,0 +1,29 @@
+"""C MuJoCo twins of the MJX state and control step, for reference tests and the CPU baseline benchmark."""
+
+import copy
+
+import mujoco
+import numpy as np
+
+from envs.manip import arm, core
+
+
+def to_mujoco(phys: core.Physics, state: core.State) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """A C model (with this state's weld poses) and data holding one unbatched State."""
+    m = copy.copy(phys.model)
+    m.eq_data[:] = np.asarray(state.weld, np.float64)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(state.data.qpos)
+    d.qvel[:] = np.asarray(state.data.qvel)
+    d.ctrl[:] = np.asarray(state.data.ctrl)
+    d.eq_active[:] = np.asarray(state.data.eq_active)
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def step(m: mujoco.MjModel, d: mujoco.MjData, action: np.ndarray, substeps: int) -> None:
+    """`core.step` without the suction switch (the weld stays as it is): joint targets, `substeps` steps."""
+    lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
+    d.ctrl[:] = np.clip(action[:7], lo, hi)
+    for _ in range(substeps):
+        mujoco.mj_step(m, d)
