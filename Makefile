@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint bench-maze clean
+.PHONY: setup test test-slow lint bench-maze bench-manip manip-skills clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -20,7 +20,7 @@ $(BENCH_STAMP): $(STAMP)
 setup: $(STAMP)
 
 test: $(STAMP)
-	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2 --durations=15
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=15
 
 test-slow: $(STAMP)
 	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -m slow
@@ -30,6 +30,12 @@ lint: $(STAMP)
 
 bench-maze: $(BENCH_STAMP)
 	$(BIN)/python -m experiments.bench_maze --json docs/bench_maze_cpu.json
+
+bench-manip: $(STAMP)
+	$(BIN)/python -m experiments.bench_manip --batches 1024,8192 --skill-batches 1024 --control-steps 1 --json docs/bench_manip_cpu.json
+
+manip-skills: $(STAMP)
+	$(BIN)/python -m experiments.manip_skills --episodes 1000 --batch 250 --json docs/manip_skills_cpu.json
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -47,7 +47,7 @@ def _residual(q: jax.Array, target: jax.Array) -> jax.Array:
     return jnp.concatenate([pos - target, 0.3 * (rot[:, 2] - jnp.array([0.0, 0.0, -1.0]))])
 
 
-def ik(target: jax.Array, q0: jax.Array, iters: int = 20, damping: float = 0.05, rest: float = 1e-3) -> jax.Array:
+def ik(target: jax.Array, q0: jax.Array, iters: int = 30, damping: float = 0.02, rest: float = 1e-4) -> jax.Array:
     """Joint angles that put the TCP at `target` (base frame) with the cup pointing straight down.
 
     Damped least squares from `q0`, pulled weakly towards `q0`'s wrist roll and `HOME` elsewhere so the

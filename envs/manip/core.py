@@ -21,7 +21,7 @@ from envs.manip.objects import DISTRACTOR, OBJECTS
 
 N_OBJECTS = len(OBJECTS)
 GRIP_XY = 0.6  # the cup grips if its centre is within this fraction of the object's footprint radius ...
-GRIP_Z = (-0.02, 0.015)  # ... and the top face lies this far below/above the cup face (metres)
+GRIP_Z = (-0.02, 0.02)  # ... and the top face lies this far below/above the cup face (metres)
 
 
 @struct.dataclass
@@ -46,7 +46,8 @@ class Physics:
         m = self.model
         if self.substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {self.substeps}")
-        object.__setattr__(self, "mx", mjx.put_model(m))
+        with jax.ensure_compile_time_eval():  # concrete arrays even if first built inside a trace
+            object.__setattr__(self, "mx", mjx.put_model(m))
         object.__setattr__(self, "cup_body", mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "suction"))
         object.__setattr__(self, "tcp_site", mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp"))
         names = [o.name for o in OBJECTS] + [f"distractor{j}" for j in range(self.n_distractors)]
@@ -155,9 +156,18 @@ def physics_step(phys: Physics, state: State) -> State:
 
 
 def step(phys: Physics, state: State, action: jax.Array) -> State:
-    """Control step: action f32[8] = 7 joint-angle targets (clipped to the range) + suction (on if > 0.5)."""
+    """Control step: action f32[8] = 7 joint-angle targets (clipped to the range) + suction (on if > 0.5).
+
+    The position actuators' setpoints ramp linearly from the previous targets to the new ones over the
+    control step's physics steps (a step change makes the arm overshoot by centimetres).
+    """
     lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
     state = _suction(phys, state, action[7] > 0.5)
-    state = state.replace(data=state.data.replace(ctrl=jnp.clip(action[:7], lo, hi)))
-    state = jax.lax.fori_loop(0, phys.substeps, lambda _, s: physics_step(phys, s), state)
+    start, target = state.data.ctrl, jnp.clip(action[:7], lo, hi)
+
+    def sub(i, s):
+        ramp = (i + 1) / phys.substeps
+        return physics_step(phys, s.replace(data=s.data.replace(ctrl=start + ramp * (target - start))))
+
+    state = jax.lax.fori_loop(0, phys.substeps, sub, state)
     return state.replace(steps=state.steps + 1)

@@ -64,9 +64,8 @@ class Env:
 
     num_skills: int = skills.N_SKILLS
 
-    @functools.cached_property
-    def physics(self) -> core.Physics:
-        return core.Physics(build(self.config.scene), substeps=self.config.substeps)
+    def __post_init__(self):
+        object.__setattr__(self, "physics", core.Physics(build(self.config.scene), substeps=self.config.substeps))
 
     @property
     def model(self) -> mujoco.MjModel:

@@ -22,8 +22,9 @@ def to_mujoco(phys: core.Physics, state: core.State) -> tuple[mujoco.MjModel, mu
 
 
 def step(m: mujoco.MjModel, d: mujoco.MjData, action: np.ndarray, substeps: int) -> None:
-    """`core.step` without the suction switch (the weld stays as it is): joint targets, `substeps` steps."""
+    """`core.step` without the suction switch (the weld stays as it is): ramped joint targets, `substeps` steps."""
     lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
-    d.ctrl[:] = np.clip(action[:7], lo, hi)
-    for _ in range(substeps):
+    start, target = d.ctrl.copy(), np.clip(action[:7], lo, hi)
+    for i in range(substeps):
+        d.ctrl[:] = start + (i + 1) / substeps * (target - start)
         mujoco.mj_step(m, d)

@@ -86,6 +86,7 @@ def mjcf(config: SceneConfig = SceneConfig()) -> str:
   <option timestep="{TIMESTEP}" iterations="4" ls_iterations="6" cone="pyramidal"/>
   <custom><numeric data="12" name="max_geom_pairs"/></custom>
   <default>{joints}</default>
+  <asset><material name="unused" rgba="1 1 1 1"/></asset>
   <worldbody>
     <light pos="0.5 0 2" dir="0 0 -1" directional="true"/>
     <geom name="table" type="plane" size="1.2 1.2 0.05" pos="0.5 0 0" rgba="{_fmt(config.table_rgba)}"

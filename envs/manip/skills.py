@@ -1,8 +1,8 @@
 """MoveANearB(A, B): the 90 scripted pick-and-place skills, executed as a fixed budget of control steps.
 
 Skill s = 9 * A + j moves object A next to object B (B = j, skipping A). At the skill's start the
-controller plans 14 TCP waypoints (above A, down, suction on, lift, carry at a safe height, lower until
-A's bottom is 4 mm over the table, release, back home), solves IK for each (warm-started chain), and
+controller plans 14 TCP waypoints (above A, down, settle, suction on, lift, carry at a safe height,
+lower until A's bottom is 4 mm over the table, settle, release, back home), solves IK for each (warm-started chain), and
 then runs them open-loop: one waypoint per control step. The destination is the point at footprint gap
 `PLACE_GAP` from B, among 12 directions around B, that is clearest of the other objects and the table edge.
 A skill whose A or B is not on the table is a no-op (state unchanged, `valid` False).
@@ -21,7 +21,7 @@ N_SKILLS = core.N_OBJECTS * (core.N_OBJECTS - 1)
 CONTROL_STEPS = 14
 SAFE_Z = 0.40  # carry height of the cup face: a held 17 cm bottle clears the 17 cm bottle on the table
 PLACE_GAP = 0.015  # target footprint gap to B (well under goals.NEAR)
-PRESS = 0.005  # the cup goes this far below A's top face before gripping
+PRESS = 0.005  # the cup aims this far below A's top face before gripping
 RELEASE_CLEARANCE = 0.004
 HOME_TCP = np.array([0.30, 0.0, SAFE_Z], np.float32)
 DIRECTIONS = 12
@@ -91,10 +91,10 @@ def plan(phys: core.Physics, state: core.State, a: jax.Array, b: jax.Array) -> t
     lift = lambda p, dz: p.at[2].add(dz)
     way = jnp.stack([
         0.5 * (start + above_a).at[2].set(SAFE_Z), above_a, lift(grip, 0.05), grip,
-        grip, above_a, 0.5 * (above_a + above_p), above_p,
-        lift(place, 0.04), place, place, above_p, 0.5 * (above_p + home), home,
+        grip, grip, above_a, above_p,
+        lift(place, 0.04), place, place, place, above_p, home,
     ])
-    suction = jnp.array([0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0], jnp.float32)
+    suction = jnp.array([0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0], jnp.float32)
     return way, suction
 
 
@@ -122,7 +122,7 @@ def execute(phys: core.Physics, state: core.State, skill: jax.Array) -> tuple[co
         return s, s.held
 
     end, held = jax.lax.scan(body, state, actions)
-    gripped = held[4] == a
+    gripped = held[5] == a
     xy = core.object_pos(phys, end.data)[: core.N_OBJECTS, :2]
     gap = goals.gaps(xy)[a, b]
     near = gap < goals.NEAR

@@ -24,7 +24,7 @@ def line_xy(gaps_between):
 
 def test_radius_and_half_height_by_shape():
     bowl, apple, can = (OBJECTS[object_index(n)] for n in ("bowl", "apple", "can"))
-    assert bowl.radius == pytest.approx(np.hypot(0.055, 0.055)) and bowl.half_height == 0.025
+    assert bowl.radius == pytest.approx(np.hypot(0.05, 0.05)) and bowl.half_height == 0.025
     assert apple.radius == 0.035 and apple.half_height == 0.035
     assert can.radius == pytest.approx(0.055) and can.half_height == 0.030
 

@@ -40,7 +40,7 @@ def test_fk_matches_mujoco_kinematics(env):
 def test_ik_reaches_the_workspace_pointing_down():
     ik = jax.jit(arm.ik)
     q = jnp.asarray(arm.HOME)
-    for target in [(0.30, -0.30, 0.01), (0.72, 0.30, 0.01), (0.72, -0.30, 0.40), (0.30, 0.0, 0.40)]:
+    for target in [(0.28, -0.34, 0.01), (0.74, 0.34, 0.01), (0.74, -0.34, 0.40), (0.28, 0.0, 0.40), (0.74, 0.34, 0.40)]:
         q = ik(jnp.asarray(target), q)
         pos, rot = arm.fk(q)
         assert np.linalg.norm(np.asarray(pos) - target) < 0.006
@@ -107,3 +107,15 @@ def test_mjx_trajectory_matches_c_mujoco(env):
         np.testing.assert_allclose(np.asarray(state.data.qpos[7:]), d.qpos[7:], atol=2e-3)
         np.testing.assert_allclose(np.asarray(core.tcp_pos(env.physics, state.data)),
                                    d.site_xpos[env.physics.tcp_site], atol=2e-3)
+
+
+def test_distractor_options_change_the_scene():
+    red = manip.make("Tabletop-O5", scene=manip.SceneConfig(table_rgba=(1.0, 0.0, 0.0, 1.0), n_distractors=1))
+    np.testing.assert_allclose(red.model.geom("table").rgba, [1, 0, 0, 1])
+    s = jax.jit(red.reset)(jax.random.PRNGKey(0))
+    d_xy = np.asarray(core.object_pos(red.physics, s.data))[10, :2]
+    (x0, x1), (y0, y1) = scene.WORKSPACE
+    assert x0 <= d_xy[0] <= x1 and y0 <= d_xy[1] <= y1  # the distractor is on the table
+    noisy = manip.make("Tabletop-O5", arm_noise=0.3)
+    q = np.asarray(jax.jit(noisy.reset)(jax.random.PRNGKey(0)).data.qpos[:7])
+    assert 0.01 < np.abs(q - arm.HOME).max() <= 0.3 + 1e-6

@@ -1,0 +1,103 @@
+"""Table-top throughput: MJX physics steps/s and MoveANearB executions/s, and C MuJoCo on the CPU.
+
+    python -m experiments.bench_manip --batches 1024,8192 --json docs/bench_manip_cpu.json
+
+MJX: `jit(vmap(...))` over `batch` scenes; physics = `--control-steps` control steps of 20 physics steps
+holding the arm's home targets (contacts on, all objects on the table); skills = reset + one random
+valid skill (14 control steps = 280 physics steps + 14 IK solves). C MuJoCo: `mj_step` in a Python loop
+on one thread, same model and start state. Compile times are reported separately.
+"""
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+import envs.manip as manip
+from envs.manip import reference
+from envs.manip.skills import random_valid_skill
+
+
+def _timed(fn, *args, repeats=2):
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        jax.block_until_ready(compiled(*args))
+    return compile_s, (time.perf_counter() - t0) / repeats
+
+
+def bench_physics(env, batch: int, control_steps: int) -> dict:
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+
+    def run(s):
+        act = jnp.concatenate([s.data.qpos[:7], jnp.zeros(1)])
+        return jax.lax.fori_loop(0, control_steps, lambda _, s: env.step_control(s, act), s)
+
+    compile_s, secs = _timed(jax.vmap(run), states, repeats=1)
+    steps = batch * control_steps * env.config.substeps
+    return {"what": "mjx_physics", "batch": batch, "physics_steps_per_s": steps / secs, "compile_s": compile_s,
+            "seconds": secs}
+
+
+def bench_skills(env, batch: int) -> dict:
+    keys = jax.random.split(jax.random.PRNGKey(1), batch)
+
+    def one(k):
+        k1, k2 = jax.random.split(k)
+        s = env.reset(k1)
+        return env.step(s, random_valid_skill(k2, s.present))[1].success
+
+    compile_s, secs = _timed(jax.vmap(one), keys, repeats=1)
+    return {"what": "mjx_skills", "batch": batch, "skills_per_s": batch / secs,
+            "physics_steps_per_s": batch * manip.skills.CONTROL_STEPS * env.config.substeps / secs,
+            "compile_s": compile_s, "seconds": secs}
+
+
+def bench_c(env, steps: int) -> dict:
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    m, d = reference.to_mujoco(env.physics, state)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    secs = time.perf_counter() - t0
+    per_skill = manip.skills.CONTROL_STEPS * env.config.substeps
+    return {"what": "c_mujoco_1thread", "batch": 1, "physics_steps_per_s": steps / secs,
+            "skills_per_s_physics_only": steps / secs / per_skill, "seconds": secs}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="Tabletop-O10")
+    p.add_argument("--batches", default="1024,8192")
+    p.add_argument("--skill-batches", default=None, help="batches for skill executions (default: --batches)")
+    p.add_argument("--control-steps", type=int, default=2)
+    p.add_argument("--c-steps", type=int, default=20000)
+    p.add_argument("--json", default=None)
+    a = p.parse_args()
+    env = manip.make(a.task)
+    rows = [bench_c(env, a.c_steps)]
+    print(rows[-1], flush=True)
+    for b in [int(x) for x in a.batches.split(",") if x]:
+        rows.append(bench_physics(env, b, a.control_steps))
+        print(rows[-1], flush=True)
+    for b in [int(x) for x in (a.skill_batches if a.skill_batches is not None else a.batches).split(",") if x]:
+        rows.append(bench_skills(env, b))
+        print(rows[-1], flush=True)
+    meta = {"task": a.task, "backend": jax.default_backend(), "device": str(jax.devices()[0]), "jax": jax.__version__,
+            "mujoco": mujoco.__version__, "date": time.strftime("%Y-%m-%d"), "cpu_count": __import__("os").cpu_count()}
+    for r in rows:
+        r.update(meta)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
