@@ -15,18 +15,17 @@ import time
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 
 import envs.manip as manip
 from envs.manip import reference
 from envs.manip.skills import random_valid_skill
 
 
-def _timed(fn, *args, repeats=2):
+def _timed(fn, *args, repeats=1):
+    """(compile seconds, seconds per call) for jit(fn) compiled ahead of time, then called `repeats` times."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(*args))
     t0 = time.perf_counter()
     for _ in range(repeats):
         jax.block_until_ready(compiled(*args))
@@ -40,7 +39,7 @@ def bench_physics(env, batch: int, control_steps: int) -> dict:
         act = jnp.concatenate([s.data.qpos[:7], jnp.zeros(1)])
         return jax.lax.fori_loop(0, control_steps, lambda _, s: env.step_control(s, act), s)
 
-    compile_s, secs = _timed(jax.vmap(run), states, repeats=1)
+    compile_s, secs = _timed(jax.vmap(run), states, repeats=1 if jax.default_backend() == "cpu" else 3)
     steps = batch * control_steps * env.config.substeps
     return {"what": "mjx_physics", "batch": batch, "physics_steps_per_s": steps / secs, "compile_s": compile_s,
             "seconds": secs}
@@ -54,7 +53,7 @@ def bench_skills(env, batch: int) -> dict:
         s = env.reset(k1)
         return env.step(s, random_valid_skill(k2, s.present))[1].success
 
-    compile_s, secs = _timed(jax.vmap(one), keys, repeats=1)
+    compile_s, secs = _timed(jax.vmap(one), keys)
     return {"what": "mjx_skills", "batch": batch, "skills_per_s": batch / secs,
             "physics_steps_per_s": batch * manip.skills.CONTROL_STEPS * env.config.substeps / secs,
             "compile_s": compile_s, "seconds": secs}

@@ -39,8 +39,8 @@ def main():
         axes[i + 1].set_title(f"{manip.skill_name(skill)}\ngap {float(info.gap) * 100:.1f} cm: {result}", fontsize=8)
     for ax in axes:
         ax.axis("off")
-    fig.suptitle(f"{a.task}, seed {a.seed}: {a.size}x{a.size} RGB from envs.manip.render (image up = away from the arm)",
-                 fontsize=9)
+    title = f"{a.task}, seed {a.seed}: {a.size}x{a.size} RGB from envs.manip.render (image up = away from the arm)"
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(a.out, dpi=100)
     print("wrote", a.out)

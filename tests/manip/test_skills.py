@@ -78,14 +78,19 @@ def test_camera_sees_each_object_in_its_colour(env, batch):
     top = np.asarray(core.top_z(env.physics, state.data))[:10]
     half = np.tan(np.deg2rad(cam.fovy[0]) / 2)
     colours = np.array([o.rgba[:3] for o in manip.OBJECTS])
+    seen = 0
     for i in np.nonzero(np.asarray(state.present))[0]:
         h = cam.pos[2] - top[i]
-        u = (-(pos[i, 1] - cam.pos[1]) / (h * half) + 1) / 2 * 63  # image right = world -y
-        v = (1 - (pos[i, 0] - cam.pos[0]) / (h * half)) / 2 * 63  # image up = world +x
-        px = rgb[int(round(v)), int(round(u))] / 255.0
+        u = int(round((-(pos[i, 1] - cam.pos[1]) / (h * half) + 1) / 2 * 63))  # image right = world -y
+        v = int(round((1 - (pos[i, 0] - cam.pos[0]) / (h * half)) / 2 * 63))  # image up = world +x
+        if depth[v, u] < h - 0.02:  # the arm is in front of this object
+            continue
+        seen += 1
+        px = rgb[v, u] / 255.0
         scale = px @ colours[i] / max(colours[i] @ colours[i], 1e-6)  # shading only scales the colour
         assert np.abs(px - scale * colours[i]).max() < 0.08, (manip.OBJECTS[i].name, px, colours[i])
-        assert depth[int(round(v)), int(round(u))] == pytest.approx(h, abs=0.01)
+        assert depth[v, u] == pytest.approx(h, abs=0.01)
+    assert seen >= 3
 
 
 def test_gym_env_steps_one_skill():
@@ -99,3 +104,12 @@ def test_gym_env_steps_one_skill():
     assert info["failure"] in skills.FAILURES
     with pytest.raises(ValueError, match="action must be an int"):
         env.step(90)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["Tabletop-O5", "Tabletop-O10"])
+def test_skill_success_over_1000_executions(task):
+    from experiments.manip_skills import run
+
+    r = run(task, 1000, 250, log=lambda _: None)
+    assert r["success"] >= 0.90, r["failures"]
