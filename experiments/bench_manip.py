@@ -9,7 +9,6 @@ on one thread, same model and start state. Compile times are reported separately
 """
 
 import argparse
-import json
 import time
 
 import jax
@@ -19,6 +18,7 @@ import mujoco
 import envs.manip as manip
 from envs.manip import reference
 from envs.manip.skills import random_valid_skill
+from experiments import runinfo
 
 
 def _timed(fn, *args, repeats=1):
@@ -89,13 +89,9 @@ def main():
     for b in [int(x) for x in (a.skill_batches if a.skill_batches is not None else a.batches).split(",") if x]:
         rows.append(bench_skills(env, b))
         print(rows[-1], flush=True)
-    meta = {"task": a.task, "backend": jax.default_backend(), "device": str(jax.devices()[0]), "jax": jax.__version__,
-            "mujoco": mujoco.__version__, "date": time.strftime("%Y-%m-%d"), "cpu_count": __import__("os").cpu_count()}
     for r in rows:
-        r.update(meta)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        r.update(task=a.task, **runinfo.meta())
+    runinfo.write_json(a.json, rows)
 
 
 if __name__ == "__main__":

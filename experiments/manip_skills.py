@@ -8,7 +8,6 @@ when A ends released with a footprint gap to B below 5 cm (`envs.manip.goals.NEA
 """
 
 import argparse
-import json
 import time
 
 import jax
@@ -16,6 +15,7 @@ import numpy as np
 
 import envs.manip as manip
 from envs.manip.skills import FAILURES, random_valid_skill
+from experiments import runinfo
 
 
 def run(task: str, episodes: int, batch: int, seed: int = 0, log=print) -> dict:
@@ -55,8 +55,7 @@ def run(task: str, episodes: int, batch: int, seed: int = 0, log=print) -> dict:
         "control_steps_per_skill": manip.skills.CONTROL_STEPS, "physics_steps_per_skill":
             manip.skills.CONTROL_STEPS * env.config.substeps, "seconds_per_skill_sim": manip.skills.CONTROL_STEPS
             * env.physics.dt, "compile_s": compile_s, "run_s": run_s, "executions_per_s": episodes / run_s,
-        "batch": batch, "backend": jax.default_backend(), "device": str(jax.devices()[0]), "jax": jax.__version__,
-        "per_skill": per_skill,
+        "batch": batch, **runinfo.meta(), "per_skill": per_skill,
     }
 
 
@@ -78,9 +77,7 @@ def main():
               f"{r['executions_per_s']:.1f} executions/s (compile {r['compile_s']:.0f}s)")
         print("  lowest per-skill success:", ", ".join(f"{k} {v['success']:.2f} (n={v['n']})" for k, v in worst))
         results.append(r)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(results, f, indent=1)
+    runinfo.write_json(a.json, results)
 
 
 if __name__ == "__main__":

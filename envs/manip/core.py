@@ -59,7 +59,7 @@ class Physics:
 
     @property
     def n_distractors(self) -> int:
-        return self.model.nbody - 1 - 1 - len(arm.LINKS) - 1 - N_OBJECTS  # world, pedestal, links, cup
+        return sum(self.model.body(b).name.startswith("distractor") for b in range(self.model.nbody))
 
     @property
     def dt(self) -> float:

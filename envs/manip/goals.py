@@ -75,8 +75,7 @@ def sample_goal(key: jax.Array, present: jax.Array) -> tuple[jax.Array, jax.Arra
     n_present = present.sum()
     split = jax.random.randint(k_split, (), 1, jnp.maximum(n_present, 2))
     two = jnp.where(rank < split, 0, 1)
-    pair = rank // 2
-    pair = jnp.where((pair * 2 + 1 < n_present) | (rank % 2 == 0) & (rank + 1 < n_present), pair, -1)
+    pair = jnp.where((rank | 1) < n_present, rank // 2, -1)  # ranks 2k, 2k+1 pair up if both are present
     must = jax.lax.switch(
         kind, [lambda: around(center, present), lambda: groups(two, present), lambda: groups(pair, present)]
     )

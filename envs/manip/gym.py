@@ -45,6 +45,7 @@ class ManipGymEnv(gymnasium.Env):
 
         self._reset = jax.jit(lambda k: (lambda t: (t, obs(t[0])))(task.sample_task(k)))
         self._step = jax.jit(step)
+        self._render = jax.jit(lambda state: task.render(state)[0])
         self._state = self._must = None
         self._t = 0
 
@@ -69,7 +70,7 @@ class ManipGymEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self._state is None:
             return None
-        return np.asarray(jax.jit(self.task.render)(self._state)[0])
+        return np.asarray(self._render(self._state))
 
 
 def register_all() -> None:

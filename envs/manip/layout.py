@@ -35,26 +35,24 @@ def place(key: jax.Array, on_table: jax.Array, rad: np.ndarray, min_gap: float =
     """
     n = rad.shape[0]
     order = np.argsort(-rad, kind="stable")
+    rank = np.argsort(order)  # rank[j]: when object j is placed
     rad = jnp.asarray(rad)
     (x0, x1), (y0, y1) = WORKSPACE
     keys = jax.random.split(key, n)
 
     def body(k, xy):
-        i = order[k]
+        i = jnp.asarray(order)[k]
         lo = jnp.array([x0, y0]) + rad[i]
         hi = jnp.array([x1, y1]) - rad[i]
         cand = jax.random.uniform(keys[i], (CANDIDATES, 2), minval=lo, maxval=hi)
         dist = jnp.linalg.norm(cand[:, None] - xy[None], axis=-1) - rad[None] - rad[i]
-        placed = on_table & jnp.asarray(np.isin(np.arange(n), order[:k]))
+        placed = on_table & (jnp.asarray(rank) < k)
         clear = jnp.min(jnp.where(placed[None], dist, jnp.inf), axis=1)
         ok = clear >= min_gap
         pick = jnp.where(ok.any(), jnp.argmax(ok), jnp.argmax(clear))
         return xy.at[i].set(jnp.where(on_table[i], cand[pick], xy[i]))
 
-    xy = jnp.zeros((n, 2))
-    for k in range(n):
-        xy = body(k, xy)
-    return xy
+    return jax.lax.fori_loop(0, n, body, jnp.zeros((n, 2)))
 
 
 def overlap_free(xy: jax.Array, on_table: jax.Array, rad: np.ndarray, min_gap: float = MIN_GAP) -> jax.Array:
