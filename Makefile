@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint bench-maze bench-manip manip-skills clean
+.PHONY: setup test test-slow lint bench-maze bench-manip manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -36,6 +36,9 @@ bench-manip: $(STAMP)
 
 manip-skills: $(STAMP)
 	$(BIN)/python -m experiments.manip_skills --episodes 1000 --batch 250 --json docs/manip_skills_cpu.json
+
+manip-gif: $(STAMP)
+	$(BIN)/python -m experiments.gif_manip --task Tabletop-O5 --seed 1 --skills 3 --out docs/manip_skills.gif
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -131,7 +131,7 @@ def grip_candidate(phys: Physics, state: State) -> jax.Array:
     return jnp.where(ok.any(), jnp.argmax(ok), -1)
 
 
-def _suction(phys: Physics, state: State, on: jax.Array) -> State:
+def suction(phys: Physics, state: State, on: jax.Array) -> State:
     """Switch the weld: grip the candidate when turned on with nothing held, release everything when off."""
     d = state.data
     cand = grip_candidate(phys, state)
@@ -162,7 +162,7 @@ def step(phys: Physics, state: State, action: jax.Array) -> State:
     control step's physics steps (a step change makes the arm overshoot by centimetres).
     """
     lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
-    state = _suction(phys, state, action[7] > 0.5)
+    state = suction(phys, state, action[7] > 0.5)
     start, target = state.data.ctrl, jnp.clip(action[:7], lo, hi)
 
     def sub(i, s):

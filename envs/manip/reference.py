@@ -1,6 +1,7 @@
 """C MuJoCo twins of the MJX state and control step, for reference tests and the CPU baseline benchmark."""
 
 import copy
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -21,10 +22,16 @@ def to_mujoco(phys: core.Physics, state: core.State) -> tuple[mujoco.MjModel, mu
     return m, d
 
 
-def step(m: mujoco.MjModel, d: mujoco.MjData, action: np.ndarray, substeps: int) -> None:
-    """`core.step` without the suction switch (the weld stays as it is): ramped joint targets, `substeps` steps."""
+def step(m: mujoco.MjModel, d: mujoco.MjData, action: np.ndarray, substeps: int,
+         after: Callable[[int], None] | None = None) -> None:
+    """`core.step` without the suction switch (the weld stays as it is): ramped joint targets, `substeps` steps.
+
+    `after(i)`, if given, runs after physics step i (e.g. to render a frame).
+    """
     lo, hi = arm.JOINT_RANGE[:, 0], arm.JOINT_RANGE[:, 1]
     start, target = d.ctrl.copy(), np.clip(action[:7], lo, hi)
     for i in range(substeps):
         d.ctrl[:] = start + (i + 1) / substeps * (target - start)
         mujoco.mj_step(m, d)
+        if after is not None:
+            after(i)

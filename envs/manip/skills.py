@@ -108,13 +108,18 @@ def joint_targets(way: jax.Array, q0: jax.Array) -> jax.Array:
     return jax.lax.scan(body, q0, way)[1]
 
 
+def control_actions(phys: core.Physics, state: core.State, a: jax.Array, b: jax.Array) -> jax.Array:
+    """The f32[CONTROL_STEPS, 8] control actions (joint targets + suction) of MoveANearB(a, b) from `state`."""
+    way, suction = plan(phys, state, a, b)
+    q = joint_targets(way, state.data.qpos[: arm.N_JOINTS])
+    return jnp.concatenate([q, suction[:, None]], -1)
+
+
 def execute(phys: core.Physics, state: core.State, skill: jax.Array) -> tuple[core.State, SkillInfo]:
     """Run MoveANearB(skill) for CONTROL_STEPS control steps (jittable, vmappable)."""
     a, b = skill_objects(jnp.asarray(skill, jnp.int32))
     valid = state.present[a] & state.present[b] & (skill >= 0) & (skill < N_SKILLS)
-    way, suction = plan(phys, state, a, b)
-    q = joint_targets(way, state.data.qpos[: arm.N_JOINTS])
-    actions = jnp.concatenate([q, suction[:, None]], -1)
+    actions = control_actions(phys, state, a, b)
     start_xy = core.object_pos(phys, state.data)[: core.N_OBJECTS, :2]
 
     def body(s, act):
