@@ -2,17 +2,32 @@
 
 import json
 import os
+import subprocess
 import time
 
 import jax
 
 
+def commit() -> str:
+    """The code's git commit (`VFS_COMMIT` where the tree travelled without .git), "+dirty" if changed."""
+    if os.environ.get("VFS_COMMIT"):
+        return os.environ["VFS_COMMIT"]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
 def meta() -> dict:
-    """Where and when a measurement ran: backend, device, versions, date, CPU count."""
+    """Where and when a measurement ran: backend, device (and its kind), versions, commit, date, CPU count."""
     import mujoco
 
-    return {"backend": jax.default_backend(), "device": str(jax.devices()[0]), "jax": jax.__version__,
-            "mujoco": mujoco.__version__, "date": time.strftime("%Y-%m-%d"), "cpu_count": os.cpu_count()}
+    dev = jax.devices()[0]
+    return {"backend": jax.default_backend(), "device": str(dev), "device_kind": dev.device_kind,
+            "jax": jax.__version__, "mujoco": mujoco.__version__, "commit": commit(),
+            "date": time.strftime("%Y-%m-%d"), "cpu_count": os.cpu_count()}
 
 
 def write_json(path: str | None, payload) -> None:
