@@ -81,17 +81,18 @@ def main():
     p.add_argument("--json", default=None)
     a = p.parse_args()
     env = manip.make(a.task)
-    rows = [bench_c(env, a.c_steps)]
-    print(rows[-1], flush=True)
+    info, rows = dict(task=a.task, **runinfo.meta()), []
+
+    def emit(row: dict) -> None:  # print each row and rewrite the JSON, so a run cut short keeps its rows
+        rows.append({**row, **info})
+        print(row, flush=True)
+        runinfo.write_json(a.json, rows)
+
+    emit(bench_c(env, a.c_steps))
     for b in [int(x) for x in a.batches.split(",") if x]:
-        rows.append(bench_physics(env, b, a.control_steps))
-        print(rows[-1], flush=True)
+        emit(bench_physics(env, b, a.control_steps))
     for b in [int(x) for x in (a.skill_batches if a.skill_batches is not None else a.batches).split(",") if x]:
-        rows.append(bench_skills(env, b))
-        print(rows[-1], flush=True)
-    for r in rows:
-        r.update(task=a.task, **runinfo.meta())
-    runinfo.write_json(a.json, rows)
+        emit(bench_skills(env, b))
 
 
 if __name__ == "__main__":
