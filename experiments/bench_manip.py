@@ -17,7 +17,6 @@ import mujoco
 
 import envs.manip as manip
 from envs.manip import reference
-from envs.manip.skills import random_valid_skill
 from experiments import runinfo
 
 
@@ -47,13 +46,7 @@ def bench_physics(env, batch: int, control_steps: int) -> dict:
 
 def bench_skills(env, batch: int) -> dict:
     keys = jax.random.split(jax.random.PRNGKey(1), batch)
-
-    def one(k):
-        k1, k2 = jax.random.split(k)
-        s = env.reset(k1)
-        return env.step(s, random_valid_skill(k2, s.present))[1].success
-
-    compile_s, secs = _timed(jax.vmap(one), keys)
+    compile_s, secs = _timed(jax.vmap(lambda k: env.random_execution(k)[3].success), keys)
     return {"what": "mjx_skills", "batch": batch, "skills_per_s": batch / secs,
             "physics_steps_per_s": batch * manip.skills.CONTROL_STEPS * env.config.substeps / secs,
             "compile_s": compile_s, "seconds": secs}

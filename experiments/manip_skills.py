@@ -14,7 +14,7 @@ import jax
 import numpy as np
 
 import envs.manip as manip
-from envs.manip.skills import FAILURES, random_valid_skill
+from envs.manip.skills import FAILURES
 from experiments import runinfo
 
 
@@ -22,10 +22,7 @@ def run(task: str, episodes: int, batch: int, seed: int = 0, log=print) -> dict:
     env = manip.make(task)
 
     def one(key):
-        k1, k2 = jax.random.split(key)
-        s = env.reset(k1)
-        skill = random_valid_skill(k2, s.present)
-        _, info = env.step(s, skill)
+        _, skill, _, info = env.random_execution(key)
         return skill, info
 
     fn = jax.jit(jax.vmap(one))

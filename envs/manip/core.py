@@ -8,6 +8,7 @@ within reach), at the relative pose it has then, by writing that pose into the w
 """
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -17,7 +18,7 @@ from flax import struct
 from mujoco import mjx
 
 from envs.manip import arm
-from envs.manip.objects import DISTRACTOR, OBJECTS
+from envs.manip.objects import OBJECTS, RADII, scene_objects
 
 N_OBJECTS = len(OBJECTS)
 GRIP_XY = 0.6  # the cup grips if its centre is within this fraction of the object's footprint radius ...
@@ -57,7 +58,7 @@ class Physics:
         object.__setattr__(self, "qadr", np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in bodies]))
         object.__setattr__(self, "vadr", np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in bodies]))
 
-    @property
+    @functools.cached_property
     def n_distractors(self) -> int:
         return sum(self.model.body(b).name.startswith("distractor") for b in range(self.model.nbody))
 
@@ -78,9 +79,8 @@ def object_quat(phys: Physics, data: mjx.Data) -> jax.Array:
 
 def _half_extent_z(phys: Physics, data: mjx.Data) -> jax.Array:
     """Half of each object's vertical extent in its current orientation (axis-aligned bound)."""
-    specs = list(OBJECTS) + [DISTRACTOR] * phys.n_distractors
     rows = []
-    for spec, g in zip(specs, phys.geoms, strict=False):
+    for spec, g in zip(scene_objects(phys.n_distractors), phys.geoms, strict=True):
         r = data.geom_xmat[g]
         if spec.shape == "box":
             rows.append(jnp.abs(r[2]) @ jnp.asarray(spec.size))
@@ -124,8 +124,7 @@ def grip_candidate(phys: Physics, state: State) -> jax.Array:
     d = state.data
     tcp = tcp_pos(phys, d)
     pos = object_pos(phys, d)[:N_OBJECTS]
-    radius = jnp.array([o.radius for o in OBJECTS])
-    xy_ok = jnp.linalg.norm(pos[:, :2] - tcp[:2], axis=-1) < GRIP_XY * radius
+    xy_ok = jnp.linalg.norm(pos[:, :2] - tcp[:2], axis=-1) < GRIP_XY * jnp.asarray(RADII)
     gap = top_z(phys, d)[:N_OBJECTS] - tcp[2]
     ok = state.present & xy_ok & (gap > GRIP_Z[0]) & (gap < GRIP_Z[1])
     return jnp.where(ok.any(), jnp.argmax(ok), -1)

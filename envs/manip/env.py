@@ -86,6 +86,14 @@ class Env:
         """One MoveANearB skill (id 0..89, `skills.skill_index`); a no-op if A or B is absent."""
         return skills.execute(self.physics, state, skill)
 
+    def random_execution(self, key: jax.Array) -> tuple[core.State, jax.Array, core.State, skills.SkillInfo]:
+        """A fresh random scene and one uniformly random valid skill run from it: (start, skill, end, info)."""
+        k_reset, k_skill = jax.random.split(key)
+        start = self.reset(k_reset)
+        skill = skills.random_valid_skill(k_skill, start.present)
+        end, info = self.step(start, skill)
+        return start, skill, end, info
+
     def observe(self, state: core.State) -> Obs:
         p, d = self.physics, state.data
         return Obs(object_pos=core.object_pos(p, d), object_quat=core.object_quat(p, d), present=state.present,

@@ -11,11 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.manip.objects import OBJECTS
+from envs.manip.objects import OBJECTS, RADII
 
 NEAR = 0.05
 N = len(OBJECTS)
-RADII = np.array([o.radius for o in OBJECTS], np.float32)
 GOAL_KINDS = ("around", "two_groups", "pairs")
 
 

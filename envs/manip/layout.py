@@ -6,7 +6,7 @@ import numpy as np
 from mujoco import mjx
 
 from envs.manip import arm, core
-from envs.manip.objects import DISTRACTOR, OBJECTS
+from envs.manip.objects import OBJECTS, scene_objects
 from envs.manip.scene import PARK_Y, WORKSPACE
 
 CANDIDATES = 128  # position draws per object; the first one clear of the others is taken
@@ -14,11 +14,11 @@ MIN_GAP = 0.02  # initial footprint clearance between objects (metres)
 
 
 def radii(n_distractors: int) -> np.ndarray:
-    return np.array([o.radius for o in OBJECTS] + [DISTRACTOR.radius] * n_distractors, np.float32)
+    return np.array([o.radius for o in scene_objects(n_distractors)], np.float32)
 
 
 def half_heights(n_distractors: int) -> np.ndarray:
-    return np.array([o.half_height for o in OBJECTS] + [DISTRACTOR.half_height] * n_distractors, np.float32)
+    return np.array([o.half_height for o in scene_objects(n_distractors)], np.float32)
 
 
 def choose_present(key: jax.Array, n_on_table: int) -> jax.Array:
@@ -79,9 +79,9 @@ def initial_state(phys: core.Physics, key: jax.Array, n_on_table: int, arm_noise
     pos = jnp.concatenate([xy, jnp.asarray(hh)[:, None]], -1)
     quat = yaw_quat(jax.random.uniform(k_yaw, (len(rad),), minval=-np.pi, maxval=np.pi))
     q_arm = jnp.asarray(arm.HOME) + arm_noise * jax.random.uniform(k_arm, (arm.N_JOINTS,), minval=-1, maxval=1)
+    free = np.asarray(phys.qadr)[:, None] + np.arange(7)  # each free joint's 7 qpos slots
     qpos = jnp.asarray(phys.model.qpos0, jnp.float32).at[: arm.N_JOINTS].set(q_arm)
-    for i, a in enumerate(phys.qadr):
-        qpos = qpos.at[a : a + 3].set(pos[i]).at[a + 3 : a + 7].set(quat[i])
+    qpos = qpos.at[free].set(jnp.concatenate([pos, quat], -1))
     data = mjx.make_data(phys.mx).replace(qpos=qpos, ctrl=q_arm)
     data = mjx.forward(phys.mx, data)
     weld = jnp.asarray(phys.model.eq_data, jnp.float32)

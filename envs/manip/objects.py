@@ -49,6 +49,12 @@ OBJECTS: tuple[ObjectSpec, ...] = (
 NAMES: tuple[str, ...] = tuple(o.name for o in OBJECTS)
 
 DISTRACTOR = ObjectSpec("distractor", "box", (0.02, 0.02, 0.02), (0.35, 0.35, 0.35, 1))
+RADII = np.array([o.radius for o in OBJECTS], np.float32)  # footprint radii of the task objects
+
+
+def scene_objects(n_distractors: int) -> tuple[ObjectSpec, ...]:
+    """The scene's object bodies in order: the ten task objects, then the distractors."""
+    return OBJECTS + (DISTRACTOR,) * n_distractors
 
 
 def object_index(name: str) -> int:

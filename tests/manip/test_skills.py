@@ -20,14 +20,7 @@ def env():
 
 @pytest.fixture(scope="module")
 def run_batch(env):
-    def one(key):
-        k1, k2 = jax.random.split(key)
-        s = env.reset(k1)
-        skill = skills.random_valid_skill(k2, s.present)
-        end, info = env.step(s, skill)
-        return s, skill, end, info
-
-    return jax.jit(jax.vmap(one))
+    return jax.jit(jax.vmap(env.random_execution))
 
 
 @pytest.fixture(scope="module")
