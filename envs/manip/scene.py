@@ -18,6 +18,9 @@ WORKSPACE = ((0.28, 0.74), (-0.34, 0.34))  # (x range, y range) where objects ar
 PARK_Y = 3.0  # parked objects sit in a row at y = PARK_Y + 0.3 i, out of reach and out of view
 TIMESTEP = 0.01
 ARM_KP, ARM_DAMPING, ARM_ARMATURE = 400.0, 40.0, 0.1
+# MJX checks only the nearest MAX_GEOM_PAIRS pairs of each collision-function group (object-object
+# pairs); pairs with the table plane are never culled, so every resting contact is kept.
+MAX_GEOM_PAIRS = 12
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +87,7 @@ def mjcf(config: SceneConfig = SceneConfig()) -> str:
     return f"""<mujoco model="vfs_tabletop">
   <compiler angle="radian"/>
   <option timestep="{TIMESTEP}" iterations="4" ls_iterations="6" cone="pyramidal"/>
-  <custom><numeric data="12" name="max_geom_pairs"/></custom>
+  <custom><numeric data="{MAX_GEOM_PAIRS}" name="max_geom_pairs"/></custom>
   <default>{joints}</default>
   <asset><material name="unused" rgba="1 1 1 1"/></asset>
   <worldbody>
