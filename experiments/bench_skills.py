@@ -2,9 +2,11 @@
 
     python -m experiments.bench_skills --json docs/bench_skills_cpu.json
 
-Each transition computes Z(s) with the oracle critics (13 BFS maps), picks a skill with the scripted
-policy and executes it to completion (up to tau = 50 low-level steps); finished episodes restart
-from a fixed pool of layouts. Measured for the executor's `while_loop` and masked-`scan` modes.
+Each transition computes Z(s) with the oracle critics, picks a skill with the scripted policy and
+executes it to completion (up to tau = 50 low-level steps) with the oracle policy; finished episodes
+restart from a fixed pool of layouts. Measured for the executor's `while_loop` and masked-`scan` modes,
+and for the fast oracle (`--oracle fast`: one bit-packed forward BFS per Z(s), one reverse BFS per
+execution) beside the first one (`--oracle reference`: a min-plus reverse BFS per skill).
 """
 
 import argparse
@@ -16,14 +18,17 @@ import jax.numpy as jnp
 
 import envs.maze as M
 from experiments import runinfo
-from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
+from vfs_jax.skills import OraclePolicy, default_library, execute, oracle, reference
 from vfs_jax.skills.scripted import scripted_choice
 
+ORACLES = {"fast": (oracle.exact_values, OraclePolicy), "reference": (reference.exact_values, reference.ReferencePolicy)}
 
-def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3) -> dict:
+
+def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast") -> dict:
     env = M.make(name)
     lib = default_library()
-    policy = OraclePolicy(lib)
+    exact_values, policy_cls = ORACLES[which]
+    policy = policy_cls(lib)
     pool = env.reset_batch(jax.random.PRNGKey(0), 256)
     states = env.reset_batch(jax.random.PRNGKey(1), batch)
 
@@ -52,7 +57,7 @@ def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3) 
         _, low = jax.block_until_ready(f(states, jax.random.PRNGKey(3 + i)))
         times.append(time.perf_counter() - t0)
     t = statistics.median(times)
-    return {"env": name, "batch": batch, "mode": mode, "transitions_per_s": batch * transitions / t,
+    return {"env": name, "batch": batch, "mode": mode, "oracle": which, "transitions_per_s": batch * transitions / t,
             "low_level_steps_per_s": int(low) / t, "compile_s": compile_s}
 
 
@@ -61,20 +66,26 @@ def main(argv=None):
     p.add_argument("--envs", default="MultiRoom-N6,KeyCorridor-S6R3")
     p.add_argument("--batches", default="1,1024")
     p.add_argument("--modes", default="while,scan")
+    p.add_argument("--oracles", default="fast", help="comma list of " + ", ".join(ORACLES))
     p.add_argument("--target", type=int, default=20000, help="transitions per timed call")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     rows = []
     info = runinfo.meta()
     print(f"device: {info['backend']} {info['device_kind']}, jax {info['jax']}, commit {info['commit']}")
-    print("| env | batch | mode | SMDP transitions/s | low-level steps/s | compile s |\n|---|---|---|---|---|---|")
+    bad = [o for o in a.oracles.split(",") if o not in ORACLES]
+    if bad:
+        raise SystemExit(f"--oracles: unknown {bad}; choose from {list(ORACLES)}")
+    print("| env | batch | mode | oracle | SMDP transitions/s | low-level steps/s | compile s |\n"
+          "|---|---|---|---|---|---|---|")
     for name in a.envs.split(","):
         for b in (int(x) for x in a.batches.split(",")):
             for mode in a.modes.split(","):
-                r = bench(name, b, max(4, min(200, a.target // b)), mode)
-                rows.append(r)
-                print(f"| {name} | {b} | {mode} | {r['transitions_per_s']:,.0f} | {r['low_level_steps_per_s']:,.0f} "
-                      f"| {r['compile_s']:.1f} |", flush=True)
+                for which in a.oracles.split(","):
+                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which)
+                    rows.append(r)
+                    print(f"| {name} | {b} | {mode} | {which} | {r['transitions_per_s']:,.0f} "
+                          f"| {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)
                 runinfo.write_json(a.json, {**info, "rows": rows})  # after every row: a run cut short keeps them
     return rows
 

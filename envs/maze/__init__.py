@@ -13,14 +13,14 @@ would raise. Steps after termination keep MiniGrid's rules; use `AutoReset` for 
 registers the gymnasium ids `VFS/<name>-v0` (single env and `gymnasium.make_vec`).
 """
 
-from envs.maze.autoreset import AutoReset, AutoResetState
+from envs.maze.autoreset import AutoReset, AutoResetState, AutoResetTimestep
 from envs.maze.core import observe, step
-from envs.maze.env import NAMES, PAPER_TASKS, Env, make, make_minigrid
+from envs.maze.env import GOAL_TASKS, NAMES, PAPER_TASKS, Env, make, make_minigrid
 from envs.maze.gym import MazeGymEnv, MazeVectorEnv
 from envs.maze.interop import from_minigrid
 from envs.maze.state import State, Timestep
 
 __all__ = [
-    "AutoReset", "AutoResetState", "Env", "MazeGymEnv", "MazeVectorEnv", "NAMES", "PAPER_TASKS", "State", "Timestep",
-    "from_minigrid", "make", "make_minigrid", "observe", "step",
+    "AutoReset", "AutoResetState", "AutoResetTimestep", "Env", "GOAL_TASKS", "MazeGymEnv", "MazeVectorEnv", "NAMES",
+    "PAPER_TASKS", "State", "Timestep", "from_minigrid", "make", "make_minigrid", "observe", "step",
 ]

@@ -6,8 +6,10 @@ from a pool of `pool_size` layouts and, every `period` steps, regenerates `refre
 the same compiled step (a `lax.cond`, so the other steps pay nothing), amortising generation. Each pool
 entry is an independent draw from the generator, so every episode starts from MiniGrid's distribution;
 two episodes may share a layout while it sits in the pool. `for_batch` refreshes layouts as fast as
-episodes can end. `mode="fresh"` generates a new layout for every env every step and keeps the done
-ones (exactly i.i.d., slower; `experiments/bench_maze.py` measures both).
+episodes can end, with a pool about as large as the batch. `mode="fresh"` generates a new layout for
+every env every step and keeps the done ones (exactly i.i.d., slower; `experiments/bench_maze.py`
+measures both). `restart` is the same reset rule for any batched transition (e.g. an SMDP skill step),
+and every step reports the final state of an episode that ended (`AutoResetTimestep.final_state`).
 """
 
 from dataclasses import dataclass
@@ -20,6 +22,7 @@ from envs.maze.env import Env
 from envs.maze.state import State, Timestep
 
 MODES = ("pool", "fresh")
+MIN_POOL = 64  # for_batch keeps at least this many layouts, so tiny batches still see varied layouts
 
 
 @struct.dataclass
@@ -29,6 +32,14 @@ class AutoResetState:
     cursor: jax.Array  # next pool entry to refresh
     t: jax.Array  # steps taken, for the refresh period
     key: jax.Array
+
+
+@struct.dataclass
+class AutoResetTimestep(Timestep):
+    """A batched `Timestep` whose `state` is already reset where an episode ended; `final_state` is the
+    state the step reached before that reset (gymnasium's `final_obs`), equal to `state` elsewhere."""
+
+    final_state: State
 
 
 def _select(done, new, old):
@@ -55,12 +66,22 @@ class AutoReset:
             )
 
     @classmethod
-    def for_batch(cls, env: Env, batch_size: int, mode: str = "pool", period: int = 8) -> "AutoReset":
-        """Pool settings for a batch: every `period` steps (at least `max_steps / batch`), refresh as
-        many layouts as episodes can end meanwhile (`batch * period / max_steps`, rounded up)."""
-        period = max(period, -(-env.max_steps // batch_size))
-        refresh = max(1, -(-batch_size * period // env.max_steps))
-        return cls(env, mode, pool_size=refresh * max(4, -(-1024 // refresh)), refresh=refresh, period=period)
+    def for_batch(cls, env: Env, batch_size: int, mode: str = "pool", period: int = 8,
+                  episode_len: int | None = None) -> "AutoReset":
+        """Pool settings for a batch: every `period` calls (at least `episode_len / batch`), refresh as many
+        layouts as episodes end meanwhile when each lasts `episode_len` calls (`batch * period /
+        episode_len`, rounded up), in a pool of about max(batch_size, MIN_POOL) layouts (and at least four
+        refreshes), so `reset` costs about one batch of layouts. `episode_len` defaults to the env's
+        `max_steps` (low-level steps, the longest episode); pass fewer for skill-level steps."""
+        if int(batch_size) != batch_size or batch_size < 1:
+            raise ValueError(f"AutoReset.for_batch: batch_size must be a positive int, got {batch_size!r}")
+        episode_len = env.max_steps if episode_len is None else episode_len
+        if int(episode_len) != episode_len or episode_len < 1:
+            raise ValueError(f"AutoReset.for_batch: episode_len must be a positive int, got {episode_len!r}")
+        period = max(period, -(-episode_len // batch_size))
+        refresh = max(1, -(-batch_size * period // episode_len))
+        pool = refresh * max(4, -(-max(batch_size, MIN_POOL) // refresh))
+        return cls(env, mode, pool_size=pool, refresh=refresh, period=period)
 
     def reset(self, key: jax.Array, batch_size: int) -> AutoResetState:
         k_env, k_pool, key = jax.random.split(key, 3)
@@ -79,18 +100,24 @@ class AutoReset:
         pool = jax.tree.map(lambda p, n: jax.lax.dynamic_update_slice_in_dim(p, n, cursor, 0), pool, chunk)
         return pool, jnp.where(now, (cursor + self.refresh) % self.pool_size, cursor)
 
-    def step(self, s: AutoResetState, actions: jax.Array) -> tuple[AutoResetState, Timestep]:
-        """Step every env; done ones restart. The Timestep carries the step's reward and flags and the
-        post-reset state (gymnasium's same-step autoreset convention)."""
-        ts = jax.vmap(self.env.step)(s.env_state, actions)
-        batch = actions.shape[0]
+    def restart(self, s: AutoResetState, env_state: State, done: jax.Array) -> AutoResetState:
+        """`env_state` (batched) with every env where `done` restarted from a new layout."""
+        batch = done.shape[0]
         key, k_pick, k_gen = jax.random.split(s.key, 3)
         pool, cursor = s.pool, s.cursor
         if self.mode == "pool":
             # refresh first, then read: the pool is written in place before the gather reads it
             pool, cursor = self._refresh(pool, cursor, k_gen, s.t % self.period == self.period - 1)
             idx = jax.random.randint(k_pick, (batch,), 0, self.pool_size)
-            env_state = _select(ts.done, jax.tree.map(lambda p: p[idx], pool), ts.state)
+            env_state = _select(done, jax.tree.map(lambda p: p[idx], pool), env_state)
         else:
-            env_state = _select(ts.done, self.env.reset_batch(k_gen, batch), ts.state)
-        return AutoResetState(env_state, pool, cursor, s.t + 1, key), ts.replace(state=env_state)
+            env_state = _select(done, self.env.reset_batch(k_gen, batch), env_state)
+        return AutoResetState(env_state, pool, cursor, s.t + 1, key)
+
+    def step(self, s: AutoResetState, actions: jax.Array) -> tuple[AutoResetState, AutoResetTimestep]:
+        """Step every env; done ones restart. The Timestep carries the step's reward and flags, the
+        post-reset state (gymnasium's same-step autoreset convention) and the pre-reset `final_state`."""
+        ts = jax.vmap(self.env.step)(s.env_state, actions)
+        s = self.restart(s, ts.state, ts.done)
+        return s, AutoResetTimestep(state=s.env_state, reward=ts.reward, terminated=ts.terminated,
+                                    truncated=ts.truncated, final_state=ts.state)

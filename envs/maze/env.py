@@ -60,10 +60,10 @@ def _multiroom(name, mg_id, n, size, max_steps=None):
     return Env(name, mg_id, 25, 25, max_steps or n * 20, gen, batch)
 
 
-def _keycorridor(name, mg_id, s, r):
-    gen = functools.partial(keycorridor.generate, room_size=s, num_rows=r)
+def _keycorridor(name, mg_id, s, r, goal=False):
+    gen = functools.partial(keycorridor.generate, room_size=s, num_rows=r, goal=goal)
     side = (s - 1) * 3 + 1
-    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen, plan="key_door_ball")
+    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen, plan="key_door_goal" if goal else "key_door_ball")
 
 
 _ENVS = {
@@ -76,6 +76,10 @@ _ENVS = {
         _multiroom("MultiRoom-N10-S4", "", 10, 4),
         _keycorridor("KeyCorridor-S3R3", "MiniGrid-KeyCorridorS3R3-v0", 3, 3),
         _keycorridor("KeyCorridor-S6R3", "MiniGrid-KeyCorridorS6R3-v0", 6, 3),
+        # KeyCorridor with the goal square in place of the ball (no MiniGrid id; `make_minigrid` builds
+        # the matching subclass, `interop.KeyCorridorGoalEnv`)
+        _keycorridor("KeyCorridorGoal-S3R3", "", 3, 3, goal=True),
+        _keycorridor("KeyCorridorGoal-S6R3", "", 6, 3, goal=True),
         Env("DoorKey-8x8", "MiniGrid-DoorKey-8x8-v0", 8, 8, 640, functools.partial(classic.doorkey, size=8),
             plan="key_door_goal"),
         Env("FourRooms", "MiniGrid-FourRooms-v0", 19, 19, 100, classic.fourrooms),
@@ -83,7 +87,8 @@ _ENVS = {
 }
 
 NAMES: tuple[str, ...] = tuple(_ENVS)
-PAPER_TASKS: tuple[str, ...] = NAMES[:6]
+PAPER_TASKS: tuple[str, ...] = NAMES[:6]  # Table 1's six tasks, MiniGrid's own KeyCorridor (pick up the ball)
+GOAL_TASKS: tuple[str, ...] = NAMES[:4] + NAMES[6:8]  # the same six, KeyCorridor ending on the goal square
 
 
 def make(name: str) -> Env:
@@ -103,4 +108,9 @@ def make_minigrid(name: str, **kwargs):
         from minigrid.envs import MultiRoomEnv
 
         return MultiRoomEnv(minNumRooms=10, maxNumRooms=10, maxRoomSize=4, **kwargs)
+    if name.startswith("KeyCorridorGoal"):
+        from envs.maze.interop import keycorridor_goal_class
+
+        s, r = (int(v) for v in name.split("-S")[1].split("R"))
+        return keycorridor_goal_class()(room_size=s, num_rows=r, **kwargs)
     return gym.make(env.minigrid_id, **kwargs).unwrapped

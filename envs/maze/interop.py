@@ -41,7 +41,7 @@ def from_minigrid(env) -> State:
             raise ValueError("from_minigrid: the carried box contains an object; only empty boxes are supported")
         carrying[:] = (C.OBJECT_TO_IDX[env.carrying.type], C.COLOR_TO_IDX[env.carrying.color])
     target = np.zeros(2, np.uint8)
-    if is_kc:
+    if is_kc and env.obj.type != "goal":  # KeyCorridorGoal ends on the goal square, not on a pickup
         target[:] = (C.OBJECT_TO_IDX[env.obj.type], C.COLOR_TO_IDX[env.obj.color])
     return State(
         grid=jnp.asarray(env.grid.encode(), jnp.uint8),
@@ -52,3 +52,23 @@ def from_minigrid(env) -> State:
         max_steps=jnp.asarray(env.max_steps, jnp.int32),
         target=jnp.asarray(target),
     )
+
+
+def keycorridor_goal_class():
+    """minigrid's `KeyCorridorEnv` with the ball replaced by the goal square (the reference for our
+    KeyCorridorGoal tasks): the same random draws, then a `Goal` where the ball was, so reaching it ends
+    the episode through MiniGrid's base step and the pickup rule never fires."""
+    from minigrid.core.world_object import Goal
+    from minigrid.envs import KeyCorridorEnv
+
+    class KeyCorridorGoalEnv(KeyCorridorEnv):
+        def _gen_grid(self, width, height):
+            super()._gen_grid(width, height)
+            pos = tuple(self.obj.cur_pos)
+            goal = Goal()
+            self.grid.set(*pos, goal)
+            goal.init_pos = goal.cur_pos = pos
+            self.obj = goal
+            self.mission = "get to the green goal square"
+
+    return KeyCorridorGoalEnv

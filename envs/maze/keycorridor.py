@@ -3,6 +3,8 @@
 A 3-column grid of rooms: the middle column is a hallway, a locked door leads to the ball in the right
 column, its key lies in a random left room, and `connect_all` adds random closed doors until every room
 is reachable (its rejection loop becomes at most one uniform pick per wall; see `_connect_all`).
+With `goal=True` (KeyCorridorGoal) the ball is replaced by the goal square, drawn from the same random
+numbers, so the task ends on stepping onto it as MultiRoom's does (for the paper's KC -> MR transfer).
 """
 
 import jax
@@ -55,8 +57,8 @@ def _connect_all(key, conn, locked, start, rows, cols):
     return new, colors
 
 
-def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None) -> State:
-    """A KeyCorridor layout with MiniGrid's distribution."""
+def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None, goal: bool = False) -> State:
+    """A KeyCorridor layout with MiniGrid's distribution (`goal`: the goal square where the ball would be)."""
     rs, rows, cols = room_size, num_rows, NUM_COLS
     step = rs - 1
     width, height = step * cols + 1, step * rows + 1
@@ -98,7 +100,7 @@ def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None
     size = (rs, rs)
     ball_color = randint(ks[4], 0, C.NUM_COLORS)
     ball = choose_cell(ks[5], place_mask(grid, room_top(2, room_idx), size, center, reject_near=center))
-    grid = set_cell(grid, ball, C.BALL, ball_color)
+    grid = set_cell(grid, ball, C.GOAL, C.GREEN) if goal else set_cell(grid, ball, C.BALL, ball_color)
     key_room = randint(ks[6], 0, rows)
     key_pos = choose_cell(ks[7], place_mask(grid, room_top(0, key_room), size, center, reject_near=center))
     grid = set_cell(grid, key_pos, C.KEY, door_color)
@@ -125,4 +127,5 @@ def generate(key, *, room_size: int, num_rows: int, max_steps: int | None = None
         jnp.where(hn[..., None], door(hc), grid[h_pos[..., 0], h_pos[..., 1]]))
     grid = grid.at[v_pos[..., 0], v_pos[..., 1]].set(
         jnp.where(vn[..., None], door(vc), grid[v_pos[..., 0], v_pos[..., 1]]))
-    return make_state(grid, agent, agent_dir, max_steps, target=jnp.stack([jnp.int32(C.BALL), ball_color]))
+    target = jnp.zeros(2, jnp.int32) if goal else jnp.stack([jnp.int32(C.BALL), ball_color])
+    return make_state(grid, agent, agent_dir, max_steps, target=target)

@@ -58,6 +58,8 @@ def explorer_action(env, rng, p_random=0.35) -> int:
     carrying = env.carrying
     locked = _find(g, C.DOOR) and [p for p in _find(g, C.DOOR) if g[p][2] == C.LOCKED]
     target = getattr(env, "obj", None)
+    if target is not None and target.type == "goal":  # KeyCorridorGoal: head for the goal square
+        target = None
     want, verb = None, "forward"
     if locked and not (carrying is not None and carrying.type == "key"):
         color = g[locked[0]][1]

@@ -88,3 +88,49 @@ def test_autoreset_pool_is_refreshed_on_its_period():
     changed = [not np.array_equal(a, b) for a, b in zip(grids[:-1], grids[1:], strict=True)]
     assert changed == [False, False, False, True] * 2  # slots 0-1 at step 4, slots 2-3 at step 8
     assert np.array_equal(grids[8][4:], grids[0][4:])
+
+
+def test_for_batch_pool_follows_the_batch():
+    env = M.make("MultiRoom-N6")
+    sizes = {b: M.AutoReset.for_batch(env, b).pool_size for b in (1, 64, 1024, 4096)}
+    assert 64 <= sizes[1] < 128 and 64 <= sizes[64] < 128  # small batches keep MIN_POOL layouts
+    assert 1024 <= sizes[1024] < 1024 + 128 and 4096 <= sizes[4096] < 4096 + 512
+    ar = M.AutoReset.for_batch(env, 64)
+    s = jax.jit(ar.reset, static_argnums=1)(jax.random.PRNGKey(0), 64)
+    assert s.pool.grid.shape[0] == ar.pool_size
+    with pytest.raises(ValueError, match="batch_size"):
+        M.AutoReset.for_batch(env, 0)
+    with pytest.raises(ValueError, match="episode_len"):
+        M.AutoReset.for_batch(env, 8, episode_len=0)
+
+
+def test_autoreset_reports_the_final_state_of_ended_episodes():
+    env = M.make("MultiRoom-N2-S4")
+    ar = M.AutoReset.for_batch(env, 8)
+    s = ar.reset(jax.random.PRNGKey(0), 8)
+    step = jax.jit(ar.step)
+    ended = 0
+    for _ in range(env.max_steps):
+        before = s.env_state
+        s, ts = step(s, jnp.full(8, 6, jnp.int32))  # `done` actions: every episode is truncated at max_steps
+        done = np.asarray(ts.done)
+        np.testing.assert_array_equal(np.asarray(ts.final_state.step_count), np.asarray(before.step_count) + 1)
+        np.testing.assert_array_equal(np.asarray(ts.final_state.grid)[~done], np.asarray(ts.state.grid)[~done])
+        if done.any():
+            assert np.all(np.asarray(ts.final_state.step_count)[done] == env.max_steps)
+            assert np.all(np.asarray(ts.state.step_count)[done] == 0)
+            np.testing.assert_array_equal(np.asarray(ts.final_state.grid)[done], np.asarray(before.grid)[done])
+            ended += int(done.sum())
+    assert ended == 8
+
+
+def test_restart_resets_only_the_done_envs():
+    env = M.make("KeyCorridor-S3R3")
+    ar = M.AutoReset.for_batch(env, 4, episode_len=10)
+    s = ar.reset(jax.random.PRNGKey(1), 4)
+    moved = jax.vmap(env.step)(s.env_state, jnp.full(4, 2, jnp.int32)).state
+    done = jnp.array([True, False, True, False])
+    s2 = jax.jit(ar.restart)(s, moved, done)
+    counts = np.asarray(s2.env_state.step_count)
+    assert list(counts) == [0, 1, 0, 1]
+    np.testing.assert_array_equal(np.asarray(s2.env_state.grid)[1], np.asarray(moved.grid)[1])

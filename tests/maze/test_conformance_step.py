@@ -14,6 +14,7 @@ from tests.maze.helpers import record_rollout
 LAYOUTS, STEPS = 50, 300
 REQUIRED = {
     "MultiRoom": {"door_open", "door_close", "success", "blocked_forward", "truncated"},
+    "KeyCorridorGoal": {"pickup_key", "unlock", "drop", "door_open", "success", "blocked_forward"},
     "KeyCorridor": {"pickup_key", "unlock", "pickup_ball", "drop", "door_open", "success", "blocked_forward"},
     "DoorKey": {"pickup_key", "unlock", "door_open", "success", "drop"},
     "FourRooms": {"success", "blocked_forward", "truncated"},

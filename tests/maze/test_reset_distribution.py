@@ -14,7 +14,7 @@ N = 500
 
 
 def _target(name):
-    return C.BALL if name.startswith("KeyCorridor") else C.GOAL
+    return C.BALL if name.startswith("KeyCorridor-") else C.GOAL  # KeyCorridorGoal ends on the goal
 
 
 def _ours(name, n=N, seed=7, pooled=False):

@@ -11,8 +11,9 @@ from envs.maze import constants as C
 from envs.maze.bfs import optimal_steps
 from experiments.oracle_ceiling import run_task
 from tests.skills.test_oracle_executor import _layouts
+from vfs_jax.repr import OracleCritics
 from vfs_jax.skills import default_library, exact_values
-from vfs_jax.vfs import OracleCritics, skill_obs, vfs
+from vfs_jax.vfs import skill_obs, vfs
 
 LIB = default_library()
 
@@ -29,6 +30,19 @@ def test_vfs_with_oracle_critics_equals_exact_values():
     np.testing.assert_allclose(z[visible], ref[visible], rtol=1e-6)
     one = np.asarray(vfs(OracleCritics(LIB), jax.tree.map(lambda x: x[0], obs)))
     np.testing.assert_allclose(one, z[0])
+    grid2 = jax.tree.map(lambda x: x.reshape((4, 8) + x.shape[1:]), obs)  # two leading dims
+    np.testing.assert_array_equal(np.asarray(vfs(OracleCritics(LIB), grid2)), z.reshape(4, 8, 13))
+
+
+def test_skill_obs_accepts_batched_states():
+    states = _layouts("MultiRoom-N2-S4", 6, steps=5, seed=1)
+    batched = skill_obs(states)
+    mapped = jax.vmap(skill_obs)(states)
+    for a, b in zip(jax.tree.leaves(batched), jax.tree.leaves(mapped), strict=True):
+        np.testing.assert_array_equal(a, b)
+    two = skill_obs(jax.tree.map(lambda x: x.reshape((2, 3) + x.shape[1:]), states))
+    assert two.image.shape == (2, 3, 25, 25, 3) and two.carrying.shape == (2, 3, 2)
+    np.testing.assert_array_equal(two.image.reshape(batched.image.shape), batched.image)
 
 
 @pytest.mark.parametrize("name", M.PAPER_TASKS)

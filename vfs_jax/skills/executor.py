@@ -1,88 +1,120 @@
 """The SMDP executor: run one skill for up to tau low-level steps inside the compiled loop.
 
 A skill runs until its success predicate holds, tau steps pass, or the episode ends (terminated or
-truncated at the env's `max_steps`, counted in low-level steps exactly as in MiniGrid). A skill that
-cannot run (initiation false) or has already succeeded leaves the world unchanged and costs one
-low-level step (a `done` action), so a high-level policy can never stall without spending budget.
+truncated at the env's `max_steps`, counted in low-level steps exactly as in MiniGrid). Whether it
+may start depends on who provides it (`Policy.gated`):
+- a given (oracle) skill starts only where the oracle's initiation holds (a BFS reachability check);
+- a learned skill uses no initiation set (paper §3): it starts whenever it has not already succeeded.
+Every skill whose object type appears nowhere in the observation (neither in the grid nor carried)
+is a no-op, as is an out-of-range skill id inside `jit` (a concrete one raises ValueError). A skill
+that does not start leaves the world unchanged and costs one low-level step (a `done` action), so a
+high-level policy can never stall without spending budget.
 """
 
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from envs.maze import constants as C
 from envs.maze.state import State
 from vfs_jax.skills import oracle
 from vfs_jax.skills.library import Skill
+from vfs_jax.skills.oracle import OraclePolicy  # noqa: F401  (re-exported: the executor's default policy)
+
+MODES = ("while", "scan")
 
 
 class Policy(Protocol):
-    """Low-level policies for every skill: `begin` once per execution, then `act` each step."""
+    """Low-level policies for every skill: `begin` once per execution, then `act` each step.
+    `gated[i]` says whether skill i is a given skill that keeps the oracle's initiation gate."""
+
+    gated: tuple[bool, ...]
 
     def begin(self, state: State, skill: jax.Array) -> Any: ...
 
     def act(self, ctx: Any, state: State, skill: jax.Array) -> jax.Array: ...
 
 
-@dataclass(frozen=True)
-class OraclePolicy:
-    """BFS-optimal policies. The distance map is computed once per execution: while a skill walks,
-    nothing in the grid moves, so the map stays exact."""
-
-    library: tuple[Skill, ...]
-
-    def begin(self, state, skill):
-        p = oracle.library_arrays(self.library)
-        kind, obj = oracle.param(p, "kind", skill), oracle.param(p, "obj", skill)
-        return oracle.distance_map(state, kind, obj, int(p["tau"].max()))
-
-    def act(self, ctx, state, skill):
-        final = oracle.param(oracle.library_arrays(self.library), "final", skill)
-        return oracle.oracle_action(state, ctx, final)
-
-
 @struct.dataclass
 class SkillResult:
+    """One skill execution. `terminated` / `truncated` are the env's flags after the last low-level step
+    (MiniGrid's: the goal or target reached / `max_steps` used up; both may hold), so a learner can
+    bootstrap through truncation and never through termination."""
+
     state: State
     steps: jax.Array  # low-level steps used (>= 1)
-    success: jax.Array  # the skill's predicate holds at the end
+    success: jax.Array  # the skill's predicate holds at the end (False for an invalid id)
     reward: jax.Array  # env reward summed over the low-level steps
-    done: jax.Array  # the episode ended (terminated or truncated)
     terminated: jax.Array
+    truncated: jax.Array
+    ran: jax.Array  # the skill started (False: a one-step no-op)
+
+    @property
+    def done(self) -> jax.Array:
+        """The episode ended."""
+        return self.terminated | self.truncated
+
+
+def present(state: State, obj) -> jax.Array:
+    """Whether an object of type `obj` is in the grid or carried (a skill about an absent type is a no-op)."""
+    return jnp.any(state.grid[..., 0] == obj) | (state.carrying[0] == obj)
 
 
 def initiation(state: State, library: tuple[Skill, ...], skill) -> jax.Array:
-    """Whether the skill can run now (and has not already succeeded)."""
-    _, can_run, _ = oracle.skill_steps(state, oracle.library_arrays(library), skill)
-    return can_run
+    """Whether the oracle says the skill can run now (and has not already succeeded)."""
+    return oracle.skill_steps(state, library, skill)[1]
+
+
+def _check_id(skill, k: int):
+    try:
+        s = np.asarray(skill)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return  # traced inside jit: an out-of-range id is a no-op there
+    if s.ndim == 0 and not 0 <= int(s) < k:
+        raise ValueError(f"execute: skill id must be in [0, {k}) for a library of {k} skills, got {int(s)}")
 
 
 def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while") -> SkillResult:
-    """Run skill id `skill` from `state`. `mode`: "while" (a `while_loop`) or "scan" (a masked
-    `scan` of tau steps); both give identical results, `bench_skills` measures which is faster."""
-    if mode not in ("while", "scan"):
-        raise ValueError(f"execute: mode must be 'while' or 'scan', got {mode!r}")
+    """Run skill id `skill` from `state` with `policy`. `mode`: "while" (a `while_loop`) or "scan" (a
+    masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster."""
+    if mode not in MODES:
+        raise ValueError(f"execute: mode must be one of {MODES}, got {mode!r}")
+    k = len(library)
+    gated = np.asarray(policy.gated, bool)
+    if gated.shape != (k,):
+        raise ValueError(f"execute: policy.gated must have one entry per skill ({k}), got {gated.shape}")
+    _check_id(skill, k)
+    skill = jnp.asarray(skill, jnp.int32)
+    valid = (skill >= 0) & (skill < k)
+    sid = jnp.clip(skill, 0, k - 1)
     p = oracle.library_arrays(library)
-    kind, obj, tau = (oracle.param(p, k, skill) for k in ("kind", "obj", "tau"))
-    runs = initiation(state, library, skill)
-    ctx = policy.begin(state, skill)
+    kind, obj, tau = (oracle.param(p, f, sid) for f in ("kind", "obj", "tau"))
+    already = oracle.success(state, kind, obj)
+    learned_may = ~already
+    if gated.any():  # the oracle is traced only when some skill is a given one
+        oracle_may = initiation(state, library, sid)
+        may = jnp.where(jnp.asarray(gated)[sid], oracle_may, learned_may) if not gated.all() else oracle_may
+    else:
+        may = learned_may
+    runs = valid & present(state, obj) & may
+    ctx = policy.begin(state, sid)
     zero = jnp.zeros((), jnp.int32)
 
     def body(c):
-        s, t, _, rew, done, term = c
-        a = jnp.where(runs, policy.act(ctx, s, skill), C.DONE)
+        s, t, _, rew, _, _ = c
+        a = jnp.where(runs, policy.act(ctx, s, sid), C.DONE)
         ts = env.step(s, a)
         succ = oracle.success(ts.state, kind, obj)
-        return ts.state, t + 1, succ, rew + ts.reward, ts.done, ts.terminated
+        return ts.state, t + 1, succ, rew + ts.reward, ts.terminated, ts.truncated
 
     def more(c):
-        _, t, succ, _, done, _ = c
-        return (t == 0) | (runs & (t < tau) & ~succ & ~done)
+        _, t, succ, _, term, trunc = c
+        return (t == 0) | (runs & (t < tau) & ~succ & ~term & ~trunc)
 
-    init = (state, zero, oracle.success(state, kind, obj), jnp.float32(0), jnp.bool_(False), jnp.bool_(False))
+    init = (state, zero, already, jnp.float32(0), jnp.bool_(False), jnp.bool_(False))
     if mode == "while":
         out = jax.lax.while_loop(more, body, init)
     else:
@@ -90,5 +122,6 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
             return jax.tree.map(lambda n, o: jnp.where(more(c), n, o), body(c), c), None
 
         out = jax.lax.scan(scan_body, init, None, length=int(p["tau"].max()))[0]
-    s, t, succ, rew, done, term = out
-    return SkillResult(state=s, steps=t, success=succ, reward=rew, done=done, terminated=term)
+    s, t, succ, rew, term, trunc = out
+    return SkillResult(state=s, steps=t, success=succ & valid, reward=rew, terminated=term, truncated=trunc,
+                       ran=runs)

@@ -1,10 +1,14 @@
-"""Oracle skills: BFS over MiniGrid's (position x direction) dynamics, exact values, oracle actions.
+"""Oracle skills: exact step counts, values and actions from BFS over MiniGrid's (x, y, dir) dynamics.
 
-`distance_map` is a multi-source reverse BFS from every pose where the skill's final action works
-(`launch_mask`), relaxed tau times, so it is exact up to the horizon. From it the oracle policy reads
-its next action and the exact value is V*(s) = gamma ** n for the n <= tau steps it needs (1 when the
-skill has already succeeded, 0 when it cannot run or needs more than tau steps).
+One forward BFS from the agent's pose, on bit-packed pose sets (`posebits`), gives every walking
+skill's step count at once: the first round that touches one of its launch poses (where its final
+action works, `launch_mask`). The exact value is V*(s) = gamma ** n for the n <= tau steps it needs
+(1 when the skill has already succeeded, 0 when it cannot run or needs more than tau). The oracle
+policy does one reverse BFS per execution (layers of poses within r steps of the launch set) and
+descends it greedily. `reference.py` keeps the first, slower oracle that tests compare this one with.
 """
+
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -12,8 +16,9 @@ import numpy as np
 
 from envs.maze import constants as C
 from envs.maze.core import can_overlap
-from envs.maze.grid import front_cells, per_direction, shift
+from envs.maze.grid import front_cells, per_direction
 from envs.maze.state import State
+from vfs_jax.skills import posebits
 from vfs_jax.skills.library import GAMMA, KINDS, Skill
 
 INF = jnp.int32(1 << 20)
@@ -33,7 +38,7 @@ def library_arrays(library: tuple[Skill, ...]) -> dict:
 
 
 def param(params: dict, name: str, skill) -> jax.Array:
-    """One field of `library_arrays` for a (possibly traced) skill id."""
+    """One field of `library_arrays` for a (possibly traced) skill id, which must be in range."""
     return jnp.asarray(params[name])[skill]
 
 
@@ -54,18 +59,27 @@ def _holds_key_for(state, color):
     return (state.carrying[0] == C.KEY) & (state.carrying[1] == color)
 
 
-def launch_mask(state: State, kind, obj):
-    """bool[W, H, 4]: poses from which the skill's final action (or arrival) succeeds."""
-    front = front_cells(state.grid)
+def launch_mask(state: State, kind, obj, front=None):
+    """bool[W, H, 4]: poses from which the skill's final action (or arrival) succeeds. With Python
+    ints for `kind` and `obj` only that skill's rule is built; `front` may pass `front_cells(grid)`."""
+    front = front_cells(state.grid) if front is None else front
     ft, fc, fs = front[..., 0], front[..., 1], front[..., 2]
     is_door = ft == C.DOOR
-    openable = is_door & ((fs == C.CLOSED) | ((fs == C.LOCKED) & _holds_key_for(state, fc)))
-    goto = jnp.where(obj == C.DOOR, openable, ft == obj)
-    mask = jnp.select(
-        [kind == GOTO, kind == PICKUP, kind == DROP, kind == OPEN],
-        [goto, ft == obj, _drop_spots(state.grid), is_door & (fs == C.CLOSED)],
-        is_door & (fs == C.LOCKED) & _holds_key_for(state, fc),
-    )
+    rules = {
+        GOTO: lambda: (is_door & ((fs == C.CLOSED) | ((fs == C.LOCKED) & _holds_key_for(state, fc)))
+                       if obj == C.DOOR else ft == obj),
+        PICKUP: lambda: ft == obj,
+        DROP: lambda: _drop_spots(state.grid),
+        OPEN: lambda: is_door & (fs == C.CLOSED),
+        UNLOCK: lambda: is_door & (fs == C.LOCKED) & _holds_key_for(state, fc),
+    }
+    if isinstance(kind, (int, np.integer)) and isinstance(obj, (int, np.integer)):
+        mask = rules[int(kind)]()
+    else:
+        openable = is_door & ((fs == C.CLOSED) | ((fs == C.LOCKED) & _holds_key_for(state, fc)))
+        goto = jnp.where(obj == C.DOOR, openable, ft == obj)
+        mask = jnp.select([kind == GOTO, kind == PICKUP, kind == DROP, kind == OPEN],
+                          [goto, ft == obj, _drop_spots(state.grid), rules[OPEN]()], rules[UNLOCK]())
     xs = jnp.arange(state.grid.shape[0])[:, None]
     ys = jnp.arange(state.grid.shape[1])[None, :]
     here = (xs == state.agent_pos[0]) & (ys == state.agent_pos[1])
@@ -104,67 +118,98 @@ def success(state: State, kind, obj):
     )
 
 
-def distance_map(state: State, kind, obj, iters: int):
-    """int32[W, H, 4]: low-level steps to reach a launch pose (INF beyond `iters`)."""
-    launch = launch_mask(state, kind, obj)
-    passable = nav_passable(state.grid)
-    # moving forward from (x, y, d) needs the cell in front to be passable
-    fwd_ok = per_direction(passable, False)
-
-    def relax(_, d):
-        fwd = jnp.stack([shift(d[..., i], int(dx), int(dy), INF) for i, (dx, dy) in enumerate(C.DIR_TO_VEC)], 2)
-        fwd = jnp.where(fwd_ok, fwd, INF)
-        turn = jnp.minimum(jnp.roll(d, 1, axis=2), jnp.roll(d, -1, axis=2))
-        return jnp.minimum(d, jnp.minimum(fwd, turn) + 1)
-
-    return jax.lax.fori_loop(0, iters, relax, jnp.where(launch, 0, INF))
-
-
-def oracle_action(state: State, dist, final):
-    """The BFS-optimal next action: the final action at a launch pose, else the first of forward,
-    left, right that lowers the distance."""
+def analyse(state: State, library: tuple[Skill, ...]):
+    """(already succeeded, can run, n), each [k]: the oracle's step count n for every skill, from one
+    forward BFS of max(tau) rounds shared by all walking skills."""
+    p = library_arrays(library)
+    w, h = state.grid.shape[:2]
+    front = front_cells(state.grid)
     x, y, d = state.agent_pos[0], state.agent_pos[1], state.agent_dir
-    here = dist[x, y, d]
-    dx, dy = _DIRS[d][0], _DIRS[d][1]
-    w, h = dist.shape[:2]
-    fx, fy = jnp.clip(x + dx, 0, w - 1), jnp.clip(y + dy, 0, h - 1)
-    fwd_ok = nav_passable(state.grid)[fx, fy]
-    fwd = jnp.where(fwd_ok, dist[fx, fy, d], INF)
-    left, right = dist[x, y, (d + 3) % 4], dist[x, y, (d + 1) % 4]
-    nav = jnp.select([fwd < here, left < here], [C.FORWARD, C.LEFT], jnp.where(right < here, C.RIGHT, C.DONE))
-    return jnp.where(here == 0, jnp.where(final >= 0, final, C.DONE), nav).astype(jnp.int32)
+    masks = {}
 
+    def mask(s):  # Drop's launch poses do not depend on the object: build each distinct mask once
+        key = (s.kind, None if s.kind == "drop" else s.obj)
+        if key not in masks:
+            masks[key] = launch_mask(state, KINDS.index(s.kind), s.obj, front)
+        return masks[key]
 
-def skill_steps(state: State, params: dict, skill):
-    """(already succeeded, can run, n): the oracle's step count n for skill id `skill`."""
-    kind, obj, tau = (param(params, k, skill) for k in ("kind", "obj", "tau"))
-    done = success(state, kind, obj)
-    dist = distance_map(state, kind, obj, int(params["tau"].max()))
-    nav = dist[state.agent_pos[0], state.agent_pos[1], state.agent_dir]
-    n = nav + (param(params, "final", skill) >= 0).astype(jnp.int32)
-    reach = jnp.where(param(params, "navigates", skill), nav < INF, nav == 0)
-    can_run = ~done & precondition(state, kind, obj) & reach & (n <= tau)
+    walking = [i for i, s in enumerate(library) if s.navigates]
+    nav = [None] * len(library)
+    if walking:
+        targets = jnp.stack([posebits.pack(mask(library[i])) for i in walking])
+        start = posebits.single(w, h, state.agent_pos, d)
+        hits = posebits.first_hits(start, posebits.pack(nav_passable(state.grid)), targets, int(p["tau"].max()), INF)
+        for j, i in enumerate(walking):
+            nav[i] = hits[j]
+    for i, s in enumerate(library):
+        if not s.navigates:  # Pickup, OpenDoor, UnlockDoor act from where the agent stands
+            nav[i] = jnp.where(mask(s)[x, y, d], 0, INF)
+    nav = jnp.stack(nav).astype(jnp.int32)
+    done = jnp.stack([success(state, KINDS.index(s.kind), s.obj) for s in library])
+    pre = jnp.stack([precondition(state, KINDS.index(s.kind), s.obj) for s in library])
+    n = nav + (p["final"] >= 0).astype(jnp.int32)
+    reach = jnp.where(p["navigates"], nav < INF, nav == 0)
+    can_run = ~done & pre & reach & (n <= p["tau"])
     return done, can_run, jnp.where(done, 0, n)
 
 
 def exact_values(state: State, library: tuple[Skill, ...], gamma: float = GAMMA):
     """float32[k]: V*_o(s) = gamma ** n for every skill of the library (the oracle VFS)."""
-    params = library_arrays(library)
+    done, can_run, n = analyse(state, library)
+    return jnp.where(done, 1.0, jnp.where(can_run, gamma ** n.astype(jnp.float32), 0.0)).astype(jnp.float32)
 
-    def walking(i):
-        done, can_run, n = skill_steps(state, params, i)
-        return jnp.where(done, 1.0, jnp.where(can_run, gamma ** n.astype(jnp.float32), 0.0))
 
-    def in_place(i):
-        # Pickup, OpenDoor, UnlockDoor act from where the agent stands: no BFS needed
-        kind, obj = param(params, "kind", i), param(params, "obj", i)
-        done = success(state, kind, obj)
-        here = launch_mask(state, kind, obj)[state.agent_pos[0], state.agent_pos[1], state.agent_dir]
-        return jnp.where(done, 1.0, jnp.where(precondition(state, kind, obj) & here, gamma, 0.0))
+def policy_layers(state: State, kind, obj, rounds: int):
+    """uint32[rounds + 1, 4, H]: the oracle policy's per-execution map, poses within r steps of a launch
+    pose. Exact for the whole execution: while a skill walks, nothing in the grid moves."""
+    w = state.grid.shape[0]
+    launch = posebits.pack(launch_mask(state, kind, obj))
+    return posebits.distance_layers(launch, posebits.pack(nav_passable(state.grid)), w, rounds)
 
-    values = jnp.zeros(len(library), jnp.float32)
-    for fn, ids in ((walking, [i for i, s in enumerate(library) if s.navigates]),
-                    (in_place, [i for i, s in enumerate(library) if not s.navigates])):
-        if ids:
-            values = values.at[jnp.asarray(ids)].set(jax.vmap(fn)(jnp.asarray(ids)).astype(jnp.float32))
-    return values
+
+def skill_steps(state: State, library: tuple[Skill, ...], skill):
+    """(already succeeded, can run, n) for one (possibly traced) skill id, from the same reverse BFS the
+    oracle policy maps with (`policy_layers`), so an execution's gate and its map are one computation."""
+    p = library_arrays(library)
+    kind, obj, tau, final = (param(p, f, skill) for f in ("kind", "obj", "tau", "final"))
+    rounds = int(p["tau"].max())
+    done = success(state, kind, obj)
+    nav = posebits.distance(policy_layers(state, kind, obj, rounds), state.agent_pos, state.agent_dir)
+    n = nav + (final >= 0).astype(jnp.int32)
+    reach = jnp.where(param(p, "navigates", skill), nav <= rounds, nav == 0)
+    can_run = ~done & precondition(state, kind, obj) & reach & (n <= tau)
+    return done, can_run, jnp.where(done, 0, n)
+
+
+def oracle_action(state: State, layers, final):
+    """The BFS-optimal next action: the final action at a launch pose, else the first of forward,
+    left, right that lowers the distance (the reference oracle's tie-break)."""
+    d, pos = state.agent_dir, state.agent_pos
+    here = posebits.distance(layers, pos, d)
+    w, h = state.grid.shape[:2]
+    fpos = jnp.clip(pos + _DIRS[d], 0, jnp.array([w - 1, h - 1]))
+    cell = state.grid[fpos[0], fpos[1]]
+    fwd_ok = can_overlap(cell) & (cell[0] != C.GOAL) & (cell[0] != C.LAVA)
+    unreached = layers.shape[0]
+    fwd = jnp.where(fwd_ok, posebits.distance(layers, fpos, d), unreached)
+    left, right = posebits.distance(layers, pos, (d + 3) % 4), posebits.distance(layers, pos, (d + 1) % 4)
+    nav = jnp.select([fwd < here, left < here], [C.FORWARD, C.LEFT], jnp.where(right < here, C.RIGHT, C.DONE))
+    return jnp.where(here == 0, jnp.where(final >= 0, final, C.DONE), nav).astype(jnp.int32)
+
+
+@dataclass(frozen=True)
+class OraclePolicy:
+    """BFS-optimal policies for every skill of `library`, all gated by the oracle's initiation."""
+
+    library: tuple[Skill, ...]
+
+    @property
+    def gated(self) -> tuple[bool, ...]:
+        return (True,) * len(self.library)
+
+    def begin(self, state, skill):
+        p = library_arrays(self.library)
+        return policy_layers(state, param(p, "kind", skill), param(p, "obj", skill), int(p["tau"].max()))
+
+    def act(self, ctx, state, skill):
+        return oracle_action(state, ctx, param(library_arrays(self.library), "final", skill))
