@@ -21,7 +21,8 @@ from experiments import runinfo
 from vfs_jax.skills import OraclePolicy, default_library, execute, oracle, reference
 from vfs_jax.skills.scripted import scripted_choice
 
-ORACLES = {"fast": (oracle.exact_values, OraclePolicy), "reference": (reference.exact_values, reference.ReferencePolicy)}
+ORACLES = {"fast": (oracle.exact_values, OraclePolicy),
+           "reference": (reference.exact_values, reference.ReferencePolicy)}
 
 
 def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast") -> dict:
