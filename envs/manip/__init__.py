@@ -25,15 +25,20 @@ def _gpu_jax() -> bool:
 if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "") and not _gpu_jax():
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
 
+from envs.manip._quiet import quiet_warp_import  # noqa: E402
+
+quiet_warp_import()
+
 from envs.manip.core import State  # noqa: E402
 from envs.manip.env import NAMES, Env, EnvConfig, Obs, make  # noqa: E402
+from envs.manip.goals import GOAL_KINDS, describe  # noqa: E402
 from envs.manip.objects import NAMES as OBJECT_NAMES  # noqa: E402
 from envs.manip.objects import OBJECTS, object_index  # noqa: E402
 from envs.manip.scene import SceneConfig  # noqa: E402
 from envs.manip.skills import N_SKILLS, SkillInfo, skill_index, skill_name, skill_objects  # noqa: E402
 
 __all__ = [
-    "Env", "EnvConfig", "N_SKILLS", "NAMES", "OBJECTS", "OBJECT_NAMES", "Obs", "SceneConfig", "SkillInfo", "State",
-    "make", "object_index", "skill_index", "skill_name", "skill_objects",
+    "Env", "EnvConfig", "GOAL_KINDS", "N_SKILLS", "NAMES", "OBJECTS", "OBJECT_NAMES", "Obs", "SceneConfig", "SkillInfo",
+    "State", "describe", "make", "object_index", "skill_index", "skill_name", "skill_objects",
 ]
 from envs.manip.gym import ManipGymEnv  # noqa: E402,F401

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import mujoco
 from flax import struct
 
-from envs.manip import core, goals, layout, render, skills
+from envs.manip import checks, core, goals, layout, render, skills
 from envs.manip.scene import SceneConfig, build
 
 
@@ -42,14 +42,13 @@ class EnvConfig:
     scene: SceneConfig = SceneConfig()
 
     def __post_init__(self):
-        if not 2 <= self.n_on_table <= goals.N:
-            raise ValueError(f"EnvConfig.n_on_table must be in 2..{goals.N}, got {self.n_on_table}")
-        if self.substeps < 1:
-            raise ValueError(f"EnvConfig.substeps must be >= 1, got {self.substeps}")
-        if not 0.0 <= self.arm_noise <= 0.5:
-            raise ValueError(f"EnvConfig.arm_noise must be in [0, 0.5] rad, got {self.arm_noise}")
-        if not 8 <= self.image_size <= 256:
-            raise ValueError(f"EnvConfig.image_size must be in 8..256, got {self.image_size}")
+        checks.int_in("EnvConfig", "n_on_table", self.n_on_table, 2, goals.N)
+        checks.int_in("EnvConfig", "substeps", self.substeps, 1, 1000)
+        checks.number_in("EnvConfig", "arm_noise", self.arm_noise, 0.0, 0.5, " rad")
+        checks.int_in("EnvConfig", "image_size", self.image_size, 8, 256)
+        if not isinstance(self.scene, SceneConfig):
+            raise ValueError(f"EnvConfig.scene must be a SceneConfig(table_rgba=..., n_distractors=...), "
+                             f"got {type(self.scene).__name__} {self.scene!r}")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -109,9 +108,13 @@ class Env:
         return goals.near_matrix(xy, state.present)
 
     def sample_goal(self, key: jax.Array, state: core.State) -> tuple[jax.Array, jax.Array]:
+        """A random semantic goal for the objects on the table: (kind, must). `kind` is an int32 index
+        into `goals.GOAL_KINDS` ("around", "two_groups", "pairs"); `must` is bool[10, 10], the pairs of
+        task objects that must be near each other (`goals.describe(kind, must)` says it in words)."""
         return goals.sample_goal(key, state.present)
 
     def goal_reached(self, state: core.State, must: jax.Array) -> jax.Array:
+        """bool: every near-relation required by `must` holds in `state` (footprint gap < `goals.NEAR`)."""
         xy = core.object_pos(self.physics, state.data)[: goals.N, :2]
         return goals.satisfied(must, xy, state.present)
 

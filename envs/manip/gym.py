@@ -19,6 +19,11 @@ HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}
 
 
 class ManipGymEnv(gymnasium.Env):
+    """One table-top task as a gymnasium env over skills: each `step` runs one MoveANearB skill (jitted
+    MJX), observations are numpy (`image` from the JAX camera, `state` the privileged vector). `horizon`
+    overrides the skill budget (default the paper's H). The first reset and step compile (~1 min on a
+    2-core CPU); later calls reuse the compiled functions."""
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, name: str, render_mode: str | None = None, horizon: int | None = None):
@@ -50,6 +55,7 @@ class ManipGymEnv(gymnasium.Env):
         self._t = 0
 
     def reset(self, *, seed: int | None = None, options=None):
+        """A random scene and semantic goal -> (obs, {"goal": the goal in words})."""
         super().reset(seed=seed)
         key = jax.random.PRNGKey(int(self.np_random.integers(2**31 - 1)))
         (self._state, kind, self._must), obs = self._reset(key)
@@ -57,9 +63,12 @@ class ManipGymEnv(gymnasium.Env):
         return jax.tree.map(np.asarray, obs), {"goal": goals.describe(int(kind), np.asarray(self._must))}
 
     def step(self, action):
+        """Run skill `action` (an int in [0, 90)) -> (obs, reward, terminated, truncated, info): reward 1
+        and terminated once the goal holds, truncated after `horizon` skills; info has the skill's
+        success and its failure cause."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
             raise ValueError(f"action must be an int in [0, {self.task.num_skills}), got {action!r}")
         self._state, obs, reached, info = self._step(self._state, self._must, jnp.int32(action))
         self._t += 1

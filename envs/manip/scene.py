@@ -11,7 +11,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from envs.manip import arm
+from envs.manip import arm, checks
 from envs.manip.objects import DISTRACTOR, OBJECTS, ObjectSpec
 
 WORKSPACE = ((0.28, 0.74), (-0.34, 0.34))  # (x range, y range) where objects are placed, metres
@@ -31,10 +31,12 @@ class SceneConfig:
     n_distractors: int = 0
 
     def __post_init__(self):
-        if not 0 <= self.n_distractors <= 5:
-            raise ValueError(f"SceneConfig.n_distractors must be in 0..5, got {self.n_distractors}")
-        if len(self.table_rgba) != 4:
-            raise ValueError(f"SceneConfig.table_rgba must have 4 entries, got {self.table_rgba}")
+        checks.int_in("SceneConfig", "n_distractors", self.n_distractors, 0, 5)
+        rgba = self.table_rgba
+        if not isinstance(rgba, (tuple, list)) or len(rgba) != 4:
+            raise ValueError(f"SceneConfig.table_rgba must be 4 numbers in [0, 1], got {rgba!r}")
+        for v in rgba:
+            checks.number_in("SceneConfig", "table_rgba", v, 0.0, 1.0)
 
 
 def _fmt(v) -> str:

@@ -38,12 +38,23 @@ class SkillInfo:
     disturbed: jax.Array  # f32: largest displacement of another object (metres)
 
 
+def _as_int(x, what: str, n: int, names=None) -> int:
+    """A concrete integer id in [0, n): Python/numpy ints and 0-d integer (jax or numpy) arrays; bools,
+    floats and out-of-range values raise ValueError naming the allowed values."""
+    allowed = f"{', '.join(names)} or 0..{n - 1}" if names else f"an int in 0..{n - 1}"
+    if names and isinstance(x, str):
+        if x in names:
+            return names.index(x)
+        raise ValueError(f"unknown {what} {x!r}; allowed: {allowed}")
+    arr = np.asarray(x) if not isinstance(x, (bool, np.bool_)) else None
+    if arr is None or arr.shape != () or not np.issubdtype(arr.dtype, np.integer) or not 0 <= int(arr) < n:
+        raise ValueError(f"unknown {what} {x!r}; allowed: {allowed}")
+    return int(arr)
+
+
 def skill_index(a: int | str, b: int | str) -> int:
     """Skill id of MoveANearB(a, b); names or indices; a clear error for unknown or equal objects."""
-    a, b = (NAMES.index(x) if isinstance(x, str) and x in NAMES else x for x in (a, b))
-    for x in (a, b):
-        if not isinstance(x, (int, np.integer)) or not 0 <= x < core.N_OBJECTS:
-            raise ValueError(f"unknown object {x!r}; allowed: {', '.join(NAMES)} or 0..{core.N_OBJECTS - 1}")
+    a, b = (_as_int(x, "object", core.N_OBJECTS, NAMES) for x in (a, b))
     if a == b:
         raise ValueError(f"MoveANearB needs two different objects, got {NAMES[a]} twice")
     return int(a * (core.N_OBJECTS - 1) + (b if b < a else b - 1))
@@ -57,7 +68,8 @@ def skill_objects(skill: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def skill_name(skill: int) -> str:
-    a, b = (int(x) for x in skill_objects(jnp.int32(skill)))
+    """"MoveANearB(a, b)" for a concrete skill id in [0, 90); ValueError otherwise."""
+    a, b = (int(x) for x in skill_objects(jnp.int32(_as_int(skill, "skill id", N_SKILLS))))
     return f"MoveANearB({NAMES[a]}, {NAMES[b]})"
 
 

@@ -49,6 +49,9 @@ def _select(done, new, old):
 
 @dataclass(frozen=True)
 class AutoReset:
+    """Batched auto-reset for one maze: `reset(key, batch)`, then `step` (low-level actions) or `restart`
+    (after any batched transition). Pure and jittable; see the module docstring for the pool."""
+
     env: Env
     mode: str = "pool"
     pool_size: int = 4096  # a multiple of `refresh`
@@ -102,7 +105,9 @@ class AutoReset:
 
     def restart(self, s: AutoResetState, env_state: State, done: jax.Array) -> AutoResetState:
         """`env_state` (batched) with every env where `done` restarted from a new layout."""
-        batch = done.shape[0]
+        batch = s.env_state.agent_dir.shape[0]
+        if done.shape != (batch,):
+            raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
         key, k_pick, k_gen = jax.random.split(s.key, 3)
         pool, cursor = s.pool, s.cursor
         if self.mode == "pool":
@@ -117,6 +122,10 @@ class AutoReset:
     def step(self, s: AutoResetState, actions: jax.Array) -> tuple[AutoResetState, AutoResetTimestep]:
         """Step every env; done ones restart. The Timestep carries the step's reward and flags, the
         post-reset state (gymnasium's same-step autoreset convention) and the pre-reset `final_state`."""
+        batch = s.env_state.agent_dir.shape[0]
+        if jnp.shape(actions) != (batch,):
+            raise ValueError(f"AutoReset.step: actions must have shape ({batch},), one per env, "
+                             f"got {jnp.shape(actions)}")
         ts = jax.vmap(self.env.step)(s.env_state, actions)
         s = self.restart(s, ts.state, ts.done)
         return s, AutoResetTimestep(state=s.env_state, reward=ts.reward, terminated=ts.terminated,

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 
 from envs.maze import classic, core, keycorridor, multiroom
 from envs.maze.render import render as render_state
@@ -30,16 +31,27 @@ class Env:
     num_actions: int = 7
     plan: str = "goal"  # the subgoal sequence of `bfs.optimal_steps` for this task
 
+    def __post_init__(self):
+        if isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1:
+            raise ValueError(f"Env.max_steps must be a positive int, got {self.max_steps!r}")
+
     def reset(self, key: jax.Array) -> State:
-        return self.generator(key)
+        """A new layout with MiniGrid's distribution; its episode budget is this env's `max_steps`
+        (so `dataclasses.replace(env, max_steps=n)` takes effect everywhere)."""
+        return self.generator(key).replace(max_steps=jnp.int32(self.max_steps))
 
     def reset_batch(self, key: jax.Array, n: int) -> State:
         """n independent layouts (batched leaves); may be cheaper than `vmap(reset)` (MultiRoom)."""
         if self.batch_generator is not None:
-            return self.batch_generator(key, n)
-        return jax.vmap(self.generator)(jax.random.split(key, n))
+            s = self.batch_generator(key, n)
+        else:
+            s = jax.vmap(self.generator)(jax.random.split(key, n))
+        return s.replace(max_steps=jnp.full((n,), self.max_steps, jnp.int32))
 
     def step(self, state: State, action: jax.Array) -> Timestep:
+        """One MiniGrid step (`core.step`). Inside `jit` the action is cast to int32 (a float truncates
+        toward zero, so 1.9 acts as 1, "right") and any value outside 0..6 acts as `done` (only the step
+        count advances); the gymnasium front ends reject such actions with a ValueError instead."""
         return core.step(state, action)
 
     def observe(self, state: State) -> jax.Array:

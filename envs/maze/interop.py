@@ -20,8 +20,9 @@ def from_minigrid(env) -> State:
     env = env.unwrapped
     if not isinstance(env, MiniGridEnv):
         raise ValueError(f"from_minigrid needs a MiniGridEnv, got {type(env).__name__}")
-    if getattr(env, "grid", None) is None:
-        raise ValueError("from_minigrid: the env has no grid yet; call env.reset() first")
+    # minigrid builds an empty `grid` in __init__ and places the agent only in reset()
+    if getattr(env, "grid", None) is None or env.agent_pos is None or env.agent_dir is None:
+        raise ValueError("from_minigrid: the env has not been reset yet; call env.reset() first")
     is_kc = isinstance(env, KeyCorridorEnv)
     if type(env).step is not MiniGridEnv.step and not is_kc:
         raise ValueError(
