@@ -56,7 +56,7 @@ def test_names_and_configs_fail_clearly():
         manip.skill_index("spoon", "bowl")
     with pytest.raises(ValueError, match="two different objects"):
         manip.skill_index("cup", "cup")
-    with pytest.raises(ValueError, match="n_on_table must be in 2..10"):
+    with pytest.raises(ValueError, match="n_on_table must be an int in 2..10"):
         manip.make("Tabletop-O5", n_on_table=11)
     with pytest.raises(ValueError, match="unknown EnvConfig field"):
         manip.make("Tabletop-O5", objects=3)

@@ -13,7 +13,7 @@ from envs.maze import gym as maze_gym
 
 
 def test_replaced_max_steps_takes_effect_everywhere():
-    env = dataclasses.replace(M.make("MultiRoom-N6"), max_steps=10)
+    env = dataclasses.replace(M.make("MultiRoom-N2-S4"), max_steps=10)
     assert int(env.reset(jax.random.PRNGKey(0)).max_steps) == 10
     assert np.all(np.asarray(env.reset_batch(jax.random.PRNGKey(0), 3).max_steps) == 10)
     ar = M.AutoReset.for_batch(env, 4)
@@ -22,7 +22,7 @@ def test_replaced_max_steps_takes_effect_everywhere():
     step = jax.jit(ar.step)
     for _ in range(10):
         s, ts = step(s, jnp.full(4, 6, jnp.int32))
-    assert bool(ts.truncated.all())  # truncated at 10, not at MultiRoom-N6's 120
+    assert bool(ts.truncated.all())  # truncated at 10, not at MultiRoom-N2-S4's 40
     with pytest.raises(ValueError, match="max_steps"):
         dataclasses.replace(M.make("MultiRoom-N6"), max_steps=0)
 

@@ -1,0 +1,96 @@
+"""Markdown tables and learning-curve figures for `experiments.train_maze` (ours beside the paper's)."""
+
+import json
+import pathlib
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CEILING = ROOT / "docs" / "oracle_ceiling_cpu.json"  # `python -m experiments.oracle_ceiling` writes it
+
+
+def _fmt(r):
+    lo, hi = r["ci95"]
+    return f"{r['success']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _header(meta):
+    return (f"Command: `{meta['command']}`; preset `{meta['preset']}`"
+            f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
+            f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
+            f"{meta.get('wall_s', 0) / 60:.1f} min; critics `{meta['critics']}`, policies `{meta['policies']}`.\n\n")
+
+
+def table1_md(meta, rows, paper, cols) -> str:
+    ceiling = {}
+    if CEILING.exists():
+        ceiling = {r["task"]: r for r in json.loads(CEILING.read_text()).get("rows", [])}
+    p1, pspl = paper["table1_success"], paper["appendix_spl_and_combinations"]
+    out = ["# Table 1: success rate (and SPL) of VFS + DDQN\n\n", _header(meta),
+           "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
+           "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. The learned-critic row "
+           "(the headline) needs the learned skills (next issue); this row is the oracle VFS: exact critics, "
+           "oracle skill policies.\n\n",
+           "| task | paper VFS | ours, oracle VFS (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | skills/ep | "
+           "scripted ceiling | n |\n|---|---|---|---|---|---|---|---|---|\n"]
+    for task, r in rows.items():
+        col = cols[task]
+        ps = p1["rows"]["VFS"][p1["columns"].index(col)]
+        spl_p = pspl["rows"]["VFS"][pspl["columns"].index(col)] if col in pspl["columns"] else None
+        e, g = r["eps_0.05"], r["eps_0.0"]
+        ceil = ceiling.get(task, {}).get("success")
+        out.append(f"| {task} | {ps:.2f} | {_fmt(e)} | {_fmt(g)} | {e['spl']:.2f} | "
+                   f"{'' if spl_p is None else f'{spl_p:.2f}'} | {e['mean_skills']:.1f} | "
+                   f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |\n")
+    out.append("\nKeyCorridor-* ends on picking up the ball (MiniGrid's task), KeyCorridorGoal-* on reaching the goal "
+               "square that replaces it; the paper's KC columns are shown beside both.\n")
+    return "".join(out)
+
+
+def table2_md(meta, rows, transfer, paper) -> str:
+    p2 = paper["table2_zero_shot_from_KC7_success"]
+    out = ["# Table 2: zero-shot transfer\n\n", _header(meta)]
+    if not rows:
+        return "".join(out + ["Not run in this invocation (the source task was not trained).\n"])
+    out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets.\n\n"
+               "| target | paper VFS | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) | SPL | "
+               "ours HRL-Target |\n|---|---|---|---|---|---|---|\n")
+    cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
+    for t, r in rows.items():
+        c = cols.get(t)
+        pv = f"{p2['rows']['VFS'][p2['columns'].index(c)]:.2f}" if c else ""
+        ph = f"{p2['rows']['HRL-Target'][p2['columns'].index(c)]:.2f}" if c else ""
+        tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
+        out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "
+                   f"| {tgt} |\n")
+    return "".join(out)
+
+
+def learning_curves(results: pathlib.Path, curves: dict, preset) -> None:
+    """One PNG per task: evaluation success against high-level steps per run, mean +- std over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for task, hist in curves.items():
+        pts = [(h["transitions_per_run"], np.asarray(h["eval_success"])) for h in hist if "eval_success" in h]
+        if not pts:
+            continue
+        x = np.array([p[0] for p in pts])
+        ys = np.stack([p[1] for p in pts])  # [points, runs]
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        n_cfg = len(preset.sweep)
+        for i in range(n_cfg):
+            y = ys[:, i * preset.seeds:(i + 1) * preset.seeds]
+            m, s = y.mean(1), y.std(1)
+            ax.plot(x, m, label=f"config {i}: {preset.sweep[i]}" if n_cfg > 1 else "mean over seeds")
+            ax.fill_between(x, m - s, m + s, alpha=0.2)
+        ax.set_xlabel("high-level steps per run")
+        ax.set_ylabel("success (eps 0.05)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(f"{task} ({preset.name}{', reduced' if preset.name != 'full' else ''})", fontsize=9)
+        ax.legend(fontsize=5)
+        fig.tight_layout()
+        fig.savefig(results / f"curve_{task}.png", dpi=110)
+        plt.close(fig)

@@ -1,0 +1,261 @@
+"""VFS + Double DQN on the maze tasks (paper §5, Tables 1 and 2): train, evaluate, write the tables.
+
+    python -m experiments.train_maze [--preset smoke|cpu|full] [--tasks ...] [--critics oracle]
+                                     [--policies oracle] [--out DIR] [--seeds N]
+
+For each task, the seeds (x the preset's hyper-parameter sweep) train in one vmapped, compiled run
+(`vfs_jax.rl.ddqn`), chunk by chunk with a progress bar and an orbax checkpoint after every chunk
+(re-running the command resumes). The sweep config with the best success on validation layouts is
+reported on 20 held-out layouts x the seeds (App. A.1). Zero-shot transfer (Table 2) evaluates the
+policies trained on the source task (KeyCorridorGoal-S6R3) on the target tasks with no updates.
+Writes `<results>/table1.{json,md}`, `table2.{json,md}`, `sweep.json` and a learning-curve PNG per
+task; `smoke` writes under runs/, never over results/.
+"""
+
+import argparse
+import dataclasses
+import functools
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+import envs.maze as M
+from experiments import runinfo
+from vfs_jax.repr import OracleCritics
+from vfs_jax.rl import evaluate as E
+from vfs_jax.rl.ddqn import DDQNConfig, HParams, Trainer
+from vfs_jax.run import Run, write_json
+from vfs_jax.skills import OraclePolicy, default_library
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PAPER = json.loads((ROOT / "results" / "paper_tables.json").read_text())
+TABLE1 = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S3R3",
+          "KeyCorridor-S6R3", "KeyCorridorGoal-S3R3", "KeyCorridorGoal-S6R3")
+PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6": "MR6", "MultiRoom-N10-S4": "MR10",
+             "KeyCorridor-S3R3": "KC3", "KeyCorridor-S6R3": "KC7", "KeyCorridorGoal-S3R3": "KC3",
+             "KeyCorridorGoal-S6R3": "KC7"}
+CRITICS = ("oracle",)  # learned critics and policies arrive with the learned-skills issue
+POLICIES = ("oracle",)
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    tasks: tuple[str, ...]
+    seeds: int
+    ddqn: DDQNConfig
+    chunks: int
+    eval_every: int  # chunks between learning-curve evaluations
+    curve_cap: int  # decision cap of a learning-curve evaluation episode (final evaluations use the full budget)
+    layouts: int  # held-out evaluation layouts per task (App. A.1: 20)
+    sweep: tuple[dict, ...]  # HParams values; the best on validation layouts is reported
+    transfer: tuple[str, tuple[str, ...]] | None  # (source task, target tasks)
+    results: str  # where the tables go
+
+
+_SWEEP = tuple({"lr": lr, "eps_decay_iters": e, "target_period": t}
+               for lr in (2.5e-4, 1e-3) for e in (300,) for t in (100, 400))
+PRESETS = {
+    "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 2,
+                    DDQNConfig(n_envs=16, iters_per_chunk=20, buffer_size=4096, batch_size=64, learning_starts=128,
+                               hidden=(64, 64, 64)),
+                    chunks=2, eval_every=1, curve_cap=40, layouts=4,
+                    sweep=({"lr": 1e-3, "eps_decay_iters": 20, "target_period": 20},),
+                    transfer=("KeyCorridorGoal-S3R3", ("MultiRoom-N2-S4",)), results="runs/maze/smoke"),
+    "cpu": Preset("cpu", TABLE1, 5,
+                  DDQNConfig(n_envs=64, iters_per_chunk=100, buffer_size=50_000, batch_size=128, learning_starts=2000),
+                  chunks=10, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
+                  transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
+    "full": Preset("full", TABLE1, 5,
+                   DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
+                              learning_starts=5000, updates_per_iter=2),
+                   chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP,
+                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
+}
+
+
+def _hp_grid(sweep, seeds):
+    """HParams stacked over (config, seed), config-major; and the config index of each run."""
+    rows = [c for c in sweep for _ in range(seeds)]
+    hp = HParams(lr=jnp.asarray([r["lr"] for r in rows], jnp.float32),
+                 eps_decay_iters=jnp.asarray([r["eps_decay_iters"] for r in rows], jnp.int32),
+                 target_period=jnp.asarray([r["target_period"] for r in rows], jnp.int32))
+    return hp, np.repeat(np.arange(len(sweep)), seeds)
+
+
+def _layouts(env, key, n):
+    return jax.jit(env.reset_batch, static_argnums=1)(key, n)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(task: str, cfg: DDQNConfig):
+    """The trainer of a task and its jitted, vmapped init / chunk (built once per process)."""
+    lib = default_library()
+    trainer = Trainer(cfg, M.make(task), OracleCritics(lib), OraclePolicy(lib), lib)
+    return trainer, jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.chunk)), {}
+
+
+class TaskRun:
+    """One task's vmapped training (all configs x seeds) and its evaluations."""
+
+    def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int):
+        self.p, self.task = preset, task
+        self.env = M.make(task)
+        self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn)
+        self.hp, self.cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
+        self.n_runs = len(self.cfg_of_run)
+        self.key = jax.random.fold_in(jax.random.PRNGKey(base_seed), TABLE1.index(task) if task in TABLE1 else 99)
+        config = {"preset": preset.name, "task": task, "ddqn": dataclasses.asdict(preset.ddqn),
+                  "sweep": list(preset.sweep), "seeds": preset.seeds, "chunks": preset.chunks, "base_seed": base_seed,
+                  "critics": "oracle", "policies": "oracle"}
+        self.run = Run(out / task, config)
+
+    def _eval_fn(self, env):
+        """One compiled evaluation per env: all runs' params, any layouts of that env, eps and cap traced."""
+        if env.name not in self._evals:
+            tr = dataclasses.replace(self.trainer, env=env)
+            self._evals[env.name] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap: E.episodes(
+                tr, p, layouts, k, eps, cap), in_axes=(0, None, 0, None, None)))
+        return self._evals[env.name]
+
+    def _eval(self, env, layouts, salt, eps, cap=None):
+        keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_runs)
+        out = self._eval_fn(env)(self.state.params, layouts, keys, jnp.float32(eps), jnp.int32(cap or env.max_steps))
+        return jax.device_get(out)
+
+    def train(self, stop_after: int | None = None):
+        """Train (or resume) to the preset's chunk count; `stop_after` ends early after that many chunks in
+        all (what an interruption at a chunk boundary leaves behind)."""
+        t0 = time.perf_counter()
+        keys = jax.random.split(jax.random.fold_in(self.key, 0), self.n_runs)
+        state, history = self.run.resume(lambda: self.init(keys, self.hp))
+        curve_layouts = _layouts(self.env, jax.random.fold_in(self.key, 1), self.p.layouts)
+        end = self.p.chunks if stop_after is None else min(stop_after, self.p.chunks)
+        bar = tqdm(range(len(history), end), initial=len(history), total=self.p.chunks,
+                   desc=f"{self.task} ({self.p.name})", leave=True, file=sys.stderr)
+        for c in bar:
+            state, m = self.chunk(state, self.hp)
+            m = jax.device_get(m)
+            Run.check_finite(m, c)
+            rec = {"chunk": c + 1, "transitions_per_run": (c + 1) * self.p.ddqn.iters_per_chunk * self.p.ddqn.n_envs,
+                   "train_success": (m["successes"] / np.maximum(m["episodes"], 1)).tolist(),
+                   "loss": m["loss"].tolist(), "updates": m["updates"].tolist()}
+            if (c + 1) % self.p.eval_every == 0 or c + 1 == self.p.chunks:
+                self.state = state
+                ev = self._eval(self.env, curve_layouts, 2, 0.05, self.p.curve_cap)
+                rec["eval_success"] = np.asarray(ev["success"]).mean(axis=1).tolist()
+            history.append(rec)
+            self.run.save(c + 1, state, history)
+            bar.set_postfix(train_succ=f"{np.mean(rec['train_success']):.2f}", loss=f"{np.mean(rec['loss']):.3g}")
+        bar.close()
+        self.state, self.history, self.train_s = state, history, time.perf_counter() - t0
+        return self
+
+    def best_config(self) -> int:
+        """The sweep config with the best mean success on validation layouts (never the test layouts)."""
+        if len(self.p.sweep) == 1:
+            return 0
+        val = _layouts(self.env, jax.random.fold_in(self.key, 3), self.p.layouts)
+        ev = self._eval(self.env, val, 4, 0.05)
+        per_run = np.asarray(ev["success"]).mean(axis=1)
+        self.sweep_scores = [float(per_run[self.cfg_of_run == i].mean()) for i in range(len(self.p.sweep))]
+        return int(np.argmax(self.sweep_scores))
+
+    def evaluate(self, on: str, cfg_index: int, eps: float) -> dict:
+        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates)."""
+        env = M.make(on)
+        layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
+        ev = self._eval(env, layouts, 5, eps)  # every run (one compiled shape); the chosen config's are kept
+        runs = self.cfg_of_run == cfg_index
+        opt = np.broadcast_to(np.asarray(jax.jit(lambda s: E.optimal(env, s))(layouts)), ev["success"][runs].shape)
+        return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
+
+
+def _md_table(title, cols, rows, paper_rows):
+    head = f"### {title}\n\n| row | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+    body = "".join(f"| {name} | " + " | ".join(vals) + " |\n" for name, vals in paper_rows + rows)
+    return head + body
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                    help="smoke (CI), cpu (default on a CPU host), full (default on a GPU)")
+    ap.add_argument("--tasks", default=None, help="comma list (default: the preset's); valid: " + ", ".join(TABLE1))
+    ap.add_argument("--critics", choices=CRITICS, default="oracle")
+    ap.add_argument("--policies", choices=POLICIES, default="oracle")
+    ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
+    a = ap.parse_args(argv)
+    preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
+    bad = [t for t in tasks if t not in TABLE1]
+    if bad:
+        raise SystemExit(f"--tasks: unknown {bad}; valid: {', '.join(TABLE1)}")
+    if a.seeds is not None:
+        if a.seeds < 1:
+            raise SystemExit("--seeds must be >= 1")
+        preset = dataclasses.replace(preset, seeds=a.seeds)
+    out = pathlib.Path(a.out or f"runs/maze/{preset.name}")
+    results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
+    if a.out and preset.name == "smoke":
+        results = pathlib.Path(a.out) / "results"
+    t_start = time.perf_counter()
+    args = argv if argv is not None else sys.argv[1:]
+    command = " ".join(["python -m experiments.train_maze", *args])
+    meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
+            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies}
+    print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
+          f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
+          file=sys.stderr)
+
+    table1, sweep_log, curves, trained = {}, {}, {}, {}
+    for task in tasks:
+        tr = TaskRun(preset, task, out, base_seed=0).train()
+        best = tr.best_config()
+        trained[task] = (tr, best)
+        table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}
+        table1[task]["config"] = preset.sweep[best]
+        table1[task]["train_s"] = tr.train_s
+        sweep_log[task] = {"configs": list(preset.sweep), "validation_success": getattr(tr, "sweep_scores", None),
+                           "chosen": best}
+        curves[task] = tr.history
+        print(f"{task}: success {table1[task]['eps_0.05']['success']:.2f} (eps 0.05), "
+              f"{table1[task]['eps_0.0']['success']:.2f} (eps 0), SPL {table1[task]['eps_0.05']['spl']:.2f}",
+              file=sys.stderr)
+    table2 = {}
+    if preset.transfer and preset.transfer[0] in trained:
+        src, targets = preset.transfer
+        tr, best = trained[src]
+        for t in targets:
+            table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+            if t in table1:
+                table2[t]["hrl_target"] = table1[t]["eps_0.05"]
+    meta["wall_s"] = time.perf_counter() - t_start
+    write_outputs(results, meta, preset, table1, table2, sweep_log, curves)
+    return table1, table2
+
+
+def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):
+    from experiments.maze_tables import learning_curves, table1_md, table2_md
+
+    results.mkdir(parents=True, exist_ok=True)
+    write_json(results / "table1.json", {**meta, "rows": table1, "paper": PAPER["table1_success"],
+                                         "paper_spl": PAPER["appendix_spl_and_combinations"]})
+    write_json(results / "table2.json", {**meta, "source": preset.transfer[0] if preset.transfer else None,
+                                         "rows": table2, "paper": PAPER["table2_zero_shot_from_KC7_success"]})
+    write_json(results / "sweep.json", {**meta, "sweeps": sweep_log})
+    write_json(results / "curves.json", {**meta, "curves": curves})
+    (results / "table1.md").write_text(table1_md(meta, table1, PAPER, PAPER_COL))
+    (results / "table2.md").write_text(table2_md(meta, table2, preset.transfer, PAPER))
+    learning_curves(results, curves, preset)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""`train_maze --preset smoke` end to end; resume after an interruption equals an uninterrupted run; a
+folder of another config is refused; a damaged checkpoint gives a clear error and is left in place."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from experiments import train_maze as T
+from vfs_jax.run import CorruptCheckpoint
+
+SMOKE = T.PRESETS["smoke"]
+TASK = SMOKE.tasks[0]
+
+
+def test_smoke_preset_end_to_end(tmp_path):
+    table1, table2 = T.main(["--preset", "smoke", "--out", str(tmp_path)])
+    res = tmp_path / "results"
+    t1 = json.loads((res / "table1.json").read_text())
+    assert t1["preset"] == "smoke" and t1["reduced"] and TASK in t1["rows"]
+    row = t1["rows"][TASK]["eps_0.05"]
+    assert row["n"] == SMOKE.layouts * SMOKE.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
+    assert "MultiRoom-N2-S4" in json.loads((res / "table2.json").read_text())["rows"]
+    md = (res / "table1.md").read_text()
+    assert "paper VFS" in md and "REDUCED" in md and TASK in md
+    assert (res / f"curve_{TASK}.png").stat().st_size > 1000
+
+
+def test_resume_equals_an_uninterrupted_run(tmp_path):
+    whole = T.TaskRun(SMOKE, TASK, tmp_path / "a", base_seed=0).train()
+    T.TaskRun(SMOKE, TASK, tmp_path / "b", base_seed=0).train(stop_after=1)  # "killed" after one chunk
+    resumed = T.TaskRun(SMOKE, TASK, tmp_path / "b", base_seed=0)
+    assert resumed.run.latest() == 1
+    resumed.train()
+    for a, b in zip(jax.tree.leaves(whole.state), jax.tree.leaves(resumed.state), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert whole.history == resumed.history
+
+
+def test_other_config_and_corrupt_checkpoint_are_refused(tmp_path):
+    T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).train(stop_after=1)
+    with pytest.raises(ValueError, match="different config"):
+        T.TaskRun(SMOKE, TASK, tmp_path, base_seed=1)
+    ckpt = tmp_path / TASK / "checkpoints" / "1"
+    files = [p for p in ckpt.rglob("*") if p.is_file() and p.stat().st_size > 0]
+    for p in files:
+        p.write_bytes(b"garbage")
+    with pytest.raises(CorruptCheckpoint, match="left untouched"):
+        T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).train()
+    assert all(p.read_bytes() == b"garbage" for p in files)  # never overwritten

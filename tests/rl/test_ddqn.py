@@ -1,0 +1,122 @@
+"""Double DQN: the target on a hand example, truncation vs termination, a chain SMDP, vmapped seeds,
+determinism, the NaN guard and the config checks."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs.maze as M
+from vfs_jax.repr import OracleCritics
+from vfs_jax.rl import replay
+from vfs_jax.rl.ddqn import DDQNConfig, Trainer, ddqn_targets, hparams
+from vfs_jax.run import Run
+from vfs_jax.skills import OraclePolicy, Skill, default_library
+
+LIB = default_library()
+TINY = DDQNConfig(n_envs=8, iters_per_chunk=6, buffer_size=256, batch_size=16, learning_starts=16, hidden=(32, 32, 32))
+
+
+def test_double_dqn_target_hand_example():
+    q_online = jnp.array([[1.0, 3.0, 2.0]])  # online net picks action 1
+    q_target = jnp.array([[10.0, 4.0, 20.0]])  # the target net values action 1 at 4 (not its own max, 20)
+    y = ddqn_targets(q_online, q_target, jnp.array([0.5]), jnp.array([0.9]), jnp.array([False]))
+    np.testing.assert_allclose(y, [0.5 + 0.9 * 4.0])
+    y = ddqn_targets(q_online, q_target, jnp.array([0.5]), jnp.array([0.9]), jnp.array([True]))
+    np.testing.assert_allclose(y, [0.5])  # no bootstrap through termination
+    y = ddqn_targets(q_online, q_target, jnp.array([0.0]), jnp.array([0.9]), jnp.array([False]),
+                     mask=jnp.array([[True, False, True]]))
+    np.testing.assert_allclose(y, [0.9 * 20.0])  # masked: action 2 is the online argmax
+
+
+class OneHot:
+    """A chain's state as a one-hot Z (the embed interface for the synthetic SMDP test)."""
+
+    dim = 5
+
+
+def _chain_trainer(discount="per_decision"):
+    cfg = dataclasses.replace(TINY, batch_size=64, gamma=0.9, discount=discount, loss="mse")
+    two = (Skill("GoTo(door)", "goto", 4), Skill("GoTo(key)", "goto", 5))  # two actions: left, right
+    return Trainer(cfg, M.make("MultiRoom-N2-S4"), OneHot(), OraclePolicy(two), two)
+
+
+def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
+    """A 5-state chain: action 1 moves right, action 0 left; reaching state 4 terminates with reward 1.
+    Every transition is in the replay; the greedy policy must go right everywhere. Transitions that end
+    by truncation (not termination) must still bootstrap."""
+    tr = _chain_trainer()
+    rows = []
+    for s in range(4):
+        for a in (0, 1):
+            s2 = min(s + 1, 4) if a == 1 else max(s - 1, 0)
+            rows.append((s, a, float(s2 == 4), s2, s2 == 4, s == 1 and a == 0))
+    eye = np.eye(5, dtype=np.float32)
+    batch = {"z": jnp.asarray(eye[[r[0] for r in rows]]), "a": jnp.asarray([r[1] for r in rows], jnp.int32),
+             "r": jnp.asarray([r[2] for r in rows], jnp.float32), "z2": jnp.asarray(eye[[r[3] for r in rows]]),
+             "term": jnp.asarray([r[4] for r in rows]), "trunc": jnp.asarray([r[5] for r in rows]),
+             "k": jnp.ones(len(rows), jnp.int32)}
+    hp = hparams(lr=3e-3, target_period=20)
+    ts = tr.init(jax.random.PRNGKey(0), hp)
+    ts = ts.replace(buffer=replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch))
+    step = jax.jit(lambda ts, k: tr._update(ts, hp, k)[0])
+    for i in range(1500):
+        ts = step(ts, jax.random.PRNGKey(i))
+    q = np.asarray(tr.qnet.apply(ts.params, jnp.asarray(eye)))
+    assert (q[:4].argmax(1) == 1).all(), q
+    # the optimal values: V(s) = 0.9 ** (3 - s) for moving right; state 1 going left was "truncated" but
+    # bootstraps, so Q(1, left) = 0.9 * V(0) = 0.9 ** 4, not 0
+    np.testing.assert_allclose(q[np.arange(4), 1], 0.9 ** (3 - np.arange(4)), atol=0.05)
+    np.testing.assert_allclose(q[1, 0], 0.9 ** 4, atol=0.05)
+
+
+def test_nan_loss_is_never_applied_and_stops_the_run():
+    tr = _chain_trainer()
+    hp = hparams()
+    ts = tr.init(jax.random.PRNGKey(0), hp)
+    bad = {"z": jnp.eye(5)[:2], "a": jnp.zeros(2, jnp.int32), "r": jnp.array([jnp.nan, jnp.nan]),
+           "z2": jnp.eye(5)[:2], "term": jnp.zeros(2, bool), "trunc": jnp.zeros(2, bool), "k": jnp.ones(2, jnp.int32)}
+    ts = ts.replace(buffer=replay.add(replay.init(8, jax.tree.map(lambda x: x[0], bad)), bad))
+    new, loss, _ = jax.jit(lambda ts: tr._update(ts, hp, jax.random.PRNGKey(1)))(ts)
+    assert int(new.nan_step) == 0 and int(new.updates) == 0 and float(loss) == 0.0
+    for a, b in zip(jax.tree.leaves(new.params), jax.tree.leaves(ts.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(FloatingPointError, match="gradient update 0 of run 0"):
+        Run.check_finite({"nan_step": np.array([0, -1])}, chunk=3)
+
+
+@pytest.fixture(scope="module")
+def maze_trainer():
+    return Trainer(TINY, M.make("MultiRoom-N2-S4"), OracleCritics(LIB), OraclePolicy(LIB), LIB)
+
+
+def test_vmapped_seeds_equal_separate_runs_and_same_seed_same_result(maze_trainer):
+    tr = maze_trainer
+    hp = jax.tree.map(lambda x: jnp.stack([x] * 3), hparams(eps_decay_iters=4, target_period=3))
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+
+    def run(k, h):
+        ts = tr.init(k, h)
+        for _ in range(2):
+            ts, m = tr.chunk(ts, h)
+        return ts, m
+
+    batched = jax.jit(jax.vmap(run))(keys, hp)
+    single = jax.jit(run)
+    for i in range(3):
+        ts_i, m_i = single(keys[i], jax.tree.map(lambda x: x[i], hp))
+        assert int(m_i["updates"]) > 0
+        for a, b in zip(jax.tree.leaves(ts_i.params), jax.tree.leaves(batched[0].params), strict=True):
+            np.testing.assert_allclose(a, b[i], rtol=1e-5, atol=1e-6)
+    again = jax.jit(jax.vmap(run))(keys, hp)
+    for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(batched), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("field,value", [("n_envs", 0), ("batch_size", -1), ("discount", "sometimes"),
+                                         ("loss", "l1"), ("gamma", 1.5), ("hidden", ()), ("eps_end", 2.0)])
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=f"DDQNConfig.*{field}|{field}"):
+        DDQNConfig(**{field: value})

@@ -1,0 +1,244 @@
+"""Double DQN over a representation of the maze (paper §5.1, App. A.1), as one compiled loop.
+
+`make_train(cfg, env, embed, policy, library)` returns pure functions in PureJaxRL's manner:
+`init(key, hp) -> TrainState` and `chunk(state, hp) -> (state, metrics)`, a `lax.scan` of
+`cfg.iters_per_chunk` high-level steps, each: embed the batch of observations, pick skills
+epsilon-greedily from Q(Z, .), execute them (`vfs_jax.skills.execute`, up to tau low-level steps),
+embed the outcomes, write the transitions to the replay ring, restart finished episodes
+(`AutoReset.restart`) and take `cfg.updates_per_iter` gradient steps. Seeds and hyper-parameter
+configs (`HParams`, arrays) are vmapped by the caller; the host side (`vfs_jax.run`) calls `chunk`
+between progress updates and checkpoints.
+
+Choices the paper leaves open (documented in docs/ARCHITECTURE.md, measured in results/maze):
+- RMSProp as in DQN (Mnih et al. 2015): decay 0.95 ("momentum 0.95" read as the squared-gradient
+  decay), centred, eps 0.01.
+- SMDP discounting: `discount="per_step"` bootstraps with gamma ** k for a skill that used k low-level
+  steps, `"per_decision"` with gamma per skill.
+- Bootstrap through truncation (the episode budget ran out), never through termination.
+- A NaN or inf loss is never applied: the update is skipped and `nan_step` records the first one, so
+  the host stops with an error naming it.
+"""
+
+from dataclasses import dataclass, field
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs.maze.autoreset import AutoReset, AutoResetState
+from vfs_jax.rl import replay
+from vfs_jax.skills.executor import execute
+from vfs_jax.vfs import skill_obs
+
+DISCOUNTS = ("per_step", "per_decision")
+LOSSES = ("mse", "huber")
+
+
+@dataclass(frozen=True)
+class DDQNConfig:
+    """Static DDQN settings (shapes and loop lengths). Sweepable values live in `HParams`."""
+
+    n_envs: int = 64  # parallel envs per seed
+    iters_per_chunk: int = 100  # high-level steps per env between host calls
+    buffer_size: int = 100_000
+    batch_size: int = 256
+    learning_starts: int = 2_000  # transitions in replay before the first update
+    updates_per_iter: int = 1
+    gamma: float = 0.99
+    discount: str = "per_decision"
+    hidden: tuple[int, ...] = (256, 256, 256)  # + the output layer: four fully connected layers
+    loss: str = "mse"  # the paper's squared TD error
+    rms_decay: float = 0.95
+    rms_eps: float = 0.01
+    max_grad_norm: float = 10.0
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat > 0
+    pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
+
+    def __post_init__(self):
+        for name in ("n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"DDQNConfig.{name} must be a positive int, got {v!r}")
+        if self.learning_starts < 0:
+            raise ValueError(f"DDQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
+        if self.discount not in DISCOUNTS:
+            raise ValueError(f"DDQNConfig.discount must be one of {DISCOUNTS}, got {self.discount!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"DDQNConfig.loss must be one of {LOSSES}, got {self.loss!r}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"DDQNConfig.gamma must be in (0, 1], got {self.gamma}")
+        if not (self.hidden and all(isinstance(h, int) and h > 0 for h in self.hidden)):
+            raise ValueError(f"DDQNConfig.hidden must be positive ints, got {self.hidden!r}")
+        if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
+            raise ValueError(f"DDQNConfig needs 0 <= eps_end <= eps_start <= 1, got {self.eps_end}, {self.eps_start}")
+
+
+@struct.dataclass
+class HParams:
+    """Per-run hyper-parameters as arrays, so a sweep is one vmapped, compiled run."""
+
+    lr: jax.Array
+    eps_decay_iters: jax.Array  # iterations over which epsilon falls from eps_start to eps_end
+    target_period: jax.Array  # gradient updates between target-network copies
+
+
+def hparams(lr=2.5e-4, eps_decay_iters=1000, target_period=250) -> HParams:
+    return HParams(jnp.float32(lr), jnp.int32(eps_decay_iters), jnp.int32(target_period))
+
+
+class QNetwork(nn.Module):
+    """Q(Z, .): fully connected ReLU layers over the embedding, one output per skill (App. A.1)."""
+
+    hidden: tuple[int, ...]
+    n_actions: int
+
+    @nn.compact
+    def __call__(self, z):
+        x = z
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        return nn.Dense(self.n_actions)(x)
+
+
+@struct.dataclass
+class TrainState:
+    params: dict
+    target: dict
+    opt_state: optax.OptState
+    buffer: replay.Buffer
+    envs: AutoResetState
+    key: jax.Array
+    iters: jax.Array
+    updates: jax.Array
+    nan_step: jax.Array  # first gradient update whose loss was not finite (-1: none)
+
+
+def ddqn_targets(q_next_online, q_next_target, reward, discount, terminated, mask=None):
+    """Double DQN: the online net picks argmax_a Q(z', a), the target net values it; no bootstrap
+    through termination. `discount` is per transition (gamma or gamma ** k)."""
+    if mask is not None:
+        q_next_online = jnp.where(mask, q_next_online, -jnp.inf)
+    a_star = jnp.argmax(q_next_online, axis=-1)
+    v_next = jnp.take_along_axis(q_next_target, a_star[..., None], axis=-1)[..., 0]
+    return reward + discount * (1.0 - terminated.astype(jnp.float32)) * v_next
+
+
+def epsilon(cfg: DDQNConfig, hp: HParams, it):
+    frac = jnp.clip(it / jnp.maximum(hp.eps_decay_iters, 1), 0.0, 1.0)
+    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+
+def greedy(q, z, cfg: DDQNConfig):
+    if cfg.action_mask:
+        q = jnp.where(z > 0, q, -jnp.inf)
+    return jnp.argmax(q, axis=-1).astype(jnp.int32)
+
+
+@dataclass(frozen=True)
+class Trainer:
+    cfg: DDQNConfig
+    env: object
+    embed: object
+    policy: object
+    library: tuple
+    embed_params: object = ()
+    qnet: QNetwork = field(init=False)
+    autoreset: AutoReset = field(init=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library)))
+        ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
+        object.__setattr__(self, "autoreset", AutoReset.for_batch(self.env, self.cfg.n_envs, episode_len=ep_len))
+
+    def _tx(self, lr):
+        c = self.cfg
+        rms = optax.inject_hyperparams(optax.rmsprop)(learning_rate=lr, decay=c.rms_decay, eps=c.rms_eps,
+                                                      centered=True)
+        return optax.chain(optax.clip_by_global_norm(c.max_grad_norm), rms)
+
+    def _z(self, states):
+        return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
+
+    def init(self, key, hp: HParams) -> TrainState:
+        k_net, k_env, key = jax.random.split(key, 3)
+        params = self.qnet.init(k_net, jnp.zeros((1, self.embed.dim)))
+        example = {"z": jnp.zeros(self.embed.dim), "a": jnp.int32(0), "r": jnp.float32(0),
+                   "z2": jnp.zeros(self.embed.dim), "term": jnp.bool_(False), "trunc": jnp.bool_(False),
+                   "k": jnp.int32(0)}
+        return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params),
+                          buffer=replay.init(self.cfg.buffer_size, example),
+                          envs=self.autoreset.reset(k_env, self.cfg.n_envs), key=key, iters=jnp.int32(0),
+                          updates=jnp.int32(0), nan_step=jnp.int32(-1))
+
+    def loss(self, params, target, batch):
+        c = self.cfg
+        q = self.qnet.apply(params, batch["z"])
+        q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
+        disc = c.gamma ** batch["k"].astype(jnp.float32) if c.discount == "per_step" else jnp.float32(c.gamma)
+        mask = batch["z2"] > 0 if c.action_mask else None
+        y = ddqn_targets(self.qnet.apply(params, batch["z2"]), self.qnet.apply(target, batch["z2"]), batch["r"],
+                         disc, batch["term"], mask)
+        err = q_sa - jax.lax.stop_gradient(y)
+        per = 0.5 * err ** 2 if c.loss == "mse" else optax.huber_loss(err)
+        return per.mean(), q_sa.mean()
+
+    def _update(self, ts: TrainState, hp: HParams, key):
+        batch = replay.sample(ts.buffer, key, self.cfg.batch_size)
+        (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch)
+        finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+        upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)
+        params = optax.apply_updates(ts.params, upd)
+        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)
+        updates = ts.updates + finite.astype(jnp.int32)
+        params = keep(params, ts.params)
+        target = jax.tree.map(lambda t, p: jnp.where(finite & (updates % hp.target_period == 0), p, t),
+                              ts.target, params)
+        nan_step = jnp.where((ts.nan_step < 0) & ~finite, ts.updates, ts.nan_step)
+        ts = ts.replace(params=params, target=target, opt_state=keep(opt_state, ts.opt_state), updates=updates,
+                        nan_step=nan_step)
+        return ts, jnp.where(finite, loss, 0.0), jnp.where(finite, q, 0.0)
+
+    def iteration(self, ts: TrainState, hp: HParams):
+        c = self.cfg
+        key, k_eps, k_rand, k_upd = jax.random.split(ts.key, 4)
+        states = ts.envs.env_state
+        z = self._z(states)
+        q = self.qnet.apply(ts.params, z)
+        explore = jax.random.uniform(k_eps, (c.n_envs,)) < epsilon(c, hp, ts.iters)
+        a = jnp.where(explore, jax.random.randint(k_rand, (c.n_envs,), 0, len(self.library)), greedy(q, z, c))
+        res = jax.vmap(lambda s, o: execute(self.env, s, o, self.policy, self.library))(states, a)
+        z2 = self._z(res.state)
+        buf = replay.add(ts.buffer, {"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
+                                     "trunc": res.truncated, "k": res.steps})
+        envs = self.autoreset.restart(ts.envs, res.state, res.done)
+        ts = ts.replace(buffer=buf, envs=envs, key=key, iters=ts.iters + 1)
+        ready = buf.size >= c.learning_starts
+
+        def learn(ts):
+            def one(carry, k):
+                ts, lsum, qsum = carry
+                ts, loss, qm = self._update(ts, hp, k)
+                return (ts, lsum + loss, qsum + qm), None
+
+            (ts, lsum, qsum), _ = jax.lax.scan(one, (ts, 0.0, 0.0), jax.random.split(k_upd, c.updates_per_iter))
+            return ts, lsum / c.updates_per_iter, qsum / c.updates_per_iter
+
+        ts, loss, qm = jax.lax.cond(ready, learn, lambda ts: (ts, jnp.float32(0), jnp.float32(0)), ts)
+        success = res.terminated & (res.reward > 0)
+        m = {"loss": loss, "q": qm, "learned": ready.astype(jnp.float32), "episodes": res.done.sum(),
+             "successes": success.sum(), "low_steps": res.steps.sum()}
+        return ts, m
+
+    def chunk(self, ts: TrainState, hp: HParams):
+        """`iters_per_chunk` high-level steps. Metrics: sums over the chunk (episodes, successes, low-level
+        steps) and the mean loss / Q over the steps that learned."""
+        ts, ms = jax.lax.scan(lambda t, _: self.iteration(t, hp), ts, None, length=self.cfg.iters_per_chunk)
+        n_learn = jnp.maximum(ms["learned"].sum(), 1.0)
+        mean = lambda x: (x * ms["learned"]).sum() / n_learn
+        return ts, {"loss": mean(ms["loss"]), "q": mean(ms["q"]),
+                    "episodes": ms["episodes"].sum(), "successes": ms["successes"].sum(),
+                    "low_steps": ms["low_steps"].sum(), "nan_step": ts.nan_step, "updates": ts.updates}
