@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint bench-maze bench-manip manip-skills manip-gif clean
+.PHONY: setup test test-slow lint train-maze bench-maze bench-skills bench-manip manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -27,6 +27,13 @@ test-slow: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check vfs_jax envs experiments tests
+
+# VFS + DDQN on the maze tasks: the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
+train-maze: $(STAMP)
+	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),)
+
+bench-skills: $(STAMP)
+	$(BIN)/python -m experiments.bench_skills --envs MultiRoom-N6,KeyCorridor-S6R3 --batches 1,1024,16384 --modes while,scan --json docs/bench_skills_cpu.json
 
 bench-maze: $(BENCH_STAMP)
 	$(BIN)/python -m experiments.bench_maze --json docs/bench_maze_cpu.json

@@ -59,17 +59,18 @@ class Preset:
     results: str  # where the tables go
 
 
-_SWEEP = tuple({"lr": lr, "eps_decay_iters": e, "target_period": t}
-               for lr in (2.5e-4, 1e-3) for e in (300,) for t in (100, 400))
+_SWEEP = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 600, "target_period": 500}
+               for lr in (2.5e-4, 1e-3) for g in (0.9, 0.99))
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 2,
                     DDQNConfig(n_envs=16, iters_per_chunk=20, buffer_size=4096, batch_size=64, learning_starts=128,
                                hidden=(64, 64, 64)),
                     chunks=2, eval_every=1, curve_cap=40, layouts=4,
-                    sweep=({"lr": 1e-3, "eps_decay_iters": 20, "target_period": 20},),
+                    sweep=({"lr": 1e-3, "gamma": 0.9, "eps_decay_iters": 20, "target_period": 20},),
                     transfer=("KeyCorridorGoal-S3R3", ("MultiRoom-N2-S4",)), results="runs/maze/smoke"),
     "cpu": Preset("cpu", TABLE1, 5,
-                  DDQNConfig(n_envs=64, iters_per_chunk=100, buffer_size=50_000, batch_size=128, learning_starts=2000),
+                  DDQNConfig(n_envs=32, iters_per_chunk=200, buffer_size=50_000, batch_size=128, learning_starts=2000,
+                             updates_per_iter=4),
                   chunks=10, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
     "full": Preset("full", TABLE1, 5,
@@ -84,6 +85,7 @@ def _hp_grid(sweep, seeds):
     """HParams stacked over (config, seed), config-major; and the config index of each run."""
     rows = [c for c in sweep for _ in range(seeds)]
     hp = HParams(lr=jnp.asarray([r["lr"] for r in rows], jnp.float32),
+                 gamma=jnp.asarray([r["gamma"] for r in rows], jnp.float32),
                  eps_decay_iters=jnp.asarray([r["eps_decay_iters"] for r in rows], jnp.int32),
                  target_period=jnp.asarray([r["target_period"] for r in rows], jnp.int32))
     return hp, np.repeat(np.arange(len(sweep)), seeds)
@@ -229,6 +231,8 @@ def main(argv=None):
         print(f"{task}: success {table1[task]['eps_0.05']['success']:.2f} (eps 0.05), "
               f"{table1[task]['eps_0.0']['success']:.2f} (eps 0), SPL {table1[task]['eps_0.05']['spl']:.2f}",
               file=sys.stderr)
+        meta["wall_s"] = time.perf_counter() - t_start
+        write_outputs(results, {**meta, "partial": True}, preset, table1, {}, sweep_log, curves)  # after every task
     table2 = {}
     if preset.transfer and preset.transfer[0] in trained:
         src, targets = preset.transfer
@@ -238,7 +242,7 @@ def main(argv=None):
             if t in table1:
                 table2[t]["hrl_target"] = table1[t]["eps_0.05"]
     meta["wall_s"] = time.perf_counter() - t_start
-    write_outputs(results, meta, preset, table1, table2, sweep_log, curves)
+    write_outputs(results, {**meta, "partial": False}, preset, table1, table2, sweep_log, curves)
     return table1, table2
 
 

@@ -38,7 +38,7 @@ class OneHot:
 
 
 def _chain_trainer(discount="per_decision"):
-    cfg = dataclasses.replace(TINY, batch_size=64, gamma=0.9, discount=discount, loss="mse")
+    cfg = dataclasses.replace(TINY, batch_size=64, discount=discount, loss="mse")
     two = (Skill("GoTo(door)", "goto", 4), Skill("GoTo(key)", "goto", 5))  # two actions: left, right
     return Trainer(cfg, M.make("MultiRoom-N2-S4"), OneHot(), OraclePolicy(two), two)
 
@@ -58,7 +58,7 @@ def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
              "r": jnp.asarray([r[2] for r in rows], jnp.float32), "z2": jnp.asarray(eye[[r[3] for r in rows]]),
              "term": jnp.asarray([r[4] for r in rows]), "trunc": jnp.asarray([r[5] for r in rows]),
              "k": jnp.ones(len(rows), jnp.int32)}
-    hp = hparams(lr=3e-3, target_period=20)
+    hp = hparams(lr=3e-3, gamma=0.9, target_period=20)
     ts = tr.init(jax.random.PRNGKey(0), hp)
     ts = ts.replace(buffer=replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch))
     step = jax.jit(lambda ts, k: tr._update(ts, hp, k)[0])
@@ -74,7 +74,7 @@ def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
 
 def test_nan_loss_is_never_applied_and_stops_the_run():
     tr = _chain_trainer()
-    hp = hparams()
+    hp = hparams(gamma=0.9)
     ts = tr.init(jax.random.PRNGKey(0), hp)
     bad = {"z": jnp.eye(5)[:2], "a": jnp.zeros(2, jnp.int32), "r": jnp.array([jnp.nan, jnp.nan]),
            "z2": jnp.eye(5)[:2], "term": jnp.zeros(2, bool), "trunc": jnp.zeros(2, bool), "k": jnp.ones(2, jnp.int32)}
@@ -116,7 +116,9 @@ def test_vmapped_seeds_equal_separate_runs_and_same_seed_same_result(maze_traine
 
 
 @pytest.mark.parametrize("field,value", [("n_envs", 0), ("batch_size", -1), ("discount", "sometimes"),
-                                         ("loss", "l1"), ("gamma", 1.5), ("hidden", ()), ("eps_end", 2.0)])
+                                         ("loss", "l1"), ("hidden", ()), ("eps_end", 2.0)])
 def test_bad_config_names_the_field(field, value):
-    with pytest.raises(ValueError, match=f"DDQNConfig.*{field}|{field}"):
+    with pytest.raises(ValueError, match=f"DDQNConfig.{field}|DDQNConfig needs 0 <= {field}"):
         DDQNConfig(**{field: value})
+    with pytest.raises(ValueError, match="HParams.gamma"):
+        hparams(gamma=1.5)

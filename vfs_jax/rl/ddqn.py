@@ -46,7 +46,6 @@ class DDQNConfig:
     batch_size: int = 256
     learning_starts: int = 2_000  # transitions in replay before the first update
     updates_per_iter: int = 1
-    gamma: float = 0.99
     discount: str = "per_decision"
     hidden: tuple[int, ...] = (256, 256, 256)  # + the output layer: four fully connected layers
     loss: str = "mse"  # the paper's squared TD error
@@ -69,8 +68,6 @@ class DDQNConfig:
             raise ValueError(f"DDQNConfig.discount must be one of {DISCOUNTS}, got {self.discount!r}")
         if self.loss not in LOSSES:
             raise ValueError(f"DDQNConfig.loss must be one of {LOSSES}, got {self.loss!r}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"DDQNConfig.gamma must be in (0, 1], got {self.gamma}")
         if not (self.hidden and all(isinstance(h, int) and h > 0 for h in self.hidden)):
             raise ValueError(f"DDQNConfig.hidden must be positive ints, got {self.hidden!r}")
         if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
@@ -82,12 +79,15 @@ class HParams:
     """Per-run hyper-parameters as arrays, so a sweep is one vmapped, compiled run."""
 
     lr: jax.Array
+    gamma: jax.Array  # discount per decision, or per low-level step (DDQNConfig.discount)
     eps_decay_iters: jax.Array  # iterations over which epsilon falls from eps_start to eps_end
     target_period: jax.Array  # gradient updates between target-network copies
 
 
-def hparams(lr=2.5e-4, eps_decay_iters=1000, target_period=250) -> HParams:
-    return HParams(jnp.float32(lr), jnp.int32(eps_decay_iters), jnp.int32(target_period))
+def hparams(lr=2.5e-4, gamma=0.99, eps_decay_iters=1000, target_period=250) -> HParams:
+    if not 0.0 < gamma <= 1.0:
+        raise ValueError(f"HParams.gamma must be in (0, 1], got {gamma}")
+    return HParams(jnp.float32(lr), jnp.float32(gamma), jnp.int32(eps_decay_iters), jnp.int32(target_period))
 
 
 class QNetwork(nn.Module):
@@ -174,11 +174,11 @@ class Trainer:
                           envs=self.autoreset.reset(k_env, self.cfg.n_envs), key=key, iters=jnp.int32(0),
                           updates=jnp.int32(0), nan_step=jnp.int32(-1))
 
-    def loss(self, params, target, batch):
+    def loss(self, params, target, batch, gamma):
         c = self.cfg
         q = self.qnet.apply(params, batch["z"])
         q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
-        disc = c.gamma ** batch["k"].astype(jnp.float32) if c.discount == "per_step" else jnp.float32(c.gamma)
+        disc = gamma ** batch["k"].astype(jnp.float32) if c.discount == "per_step" else gamma
         mask = batch["z2"] > 0 if c.action_mask else None
         y = ddqn_targets(self.qnet.apply(params, batch["z2"]), self.qnet.apply(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
@@ -188,7 +188,7 @@ class Trainer:
 
     def _update(self, ts: TrainState, hp: HParams, key):
         batch = replay.sample(ts.buffer, key, self.cfg.batch_size)
-        (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch)
+        (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma)
         finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
         upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)
         params = optax.apply_updates(ts.params, upd)
