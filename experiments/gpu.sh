@@ -3,10 +3,12 @@
 #   carry [".whl"] (built by ../shared/device/wheels.sh), command: VFS_COMMIT=<sha> bash experiments/gpu.sh PART
 # PART manip (issue 4): bench_manip_gpu.json, manip_skills_gpu.json, gpu_manip.log
 # PART maze (issues 2, 3): bench_maze_gpu.json, bench_skills_gpu.json, gpu_maze.log
+# PART learn (issues 11, 13): bench_skills_gpu.json, bench_ddqn_gpu.json, train_maze full on MultiRoom-N4-S5
+#   (build the wheels with `../shared/device/wheels.sh tqdm==<version>`: train_maze needs tqdm)
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze) ;; *) echo "unknown PART '$part'; allowed: manip, maze" >&2; exit 2 ;; esac
+case $part in manip|maze|learn) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -25,4 +27,8 @@ case $part in
       --batches 1,1024,16384,65536 --peers navix,xminigrid --modes pool --target-steps 4000000 \
       --json "$out/bench_maze_gpu.json"
     step "${SKILLS_S:-150}" experiments.bench_skills --batches 1,1024,16384 --json "$out/bench_skills_gpu.json" ;;
+  learn)
+    step "${SKILLS_S:-120}" experiments.bench_skills --batches 1024,16384 --modes while,scan --json "$out/bench_skills_gpu.json"
+    step "${DDQN_S:-120}" experiments.bench_ddqn --preset full --task MultiRoom-N6 --json "$out/bench_ddqn_gpu.json"
+    step "${TRAIN_S:-320}" experiments.train_maze --preset full --tasks MultiRoom-N4-S5 --out "$out/train_maze_full" ;;
 esac

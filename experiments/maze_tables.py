@@ -6,7 +6,7 @@ import pathlib
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-CEILING = ROOT / "docs" / "oracle_ceiling_cpu.json"  # `python -m experiments.oracle_ceiling` writes it
+CEILINGS = (ROOT / "docs" / "oracle_ceiling_cpu.json", ROOT / "docs" / "oracle_ceiling_goal_cpu.json")  # oracle_ceiling
 
 
 def _fmt(r):
@@ -23,8 +23,9 @@ def _header(meta):
 
 def table1_md(meta, rows, paper, cols) -> str:
     ceiling = {}
-    if CEILING.exists():
-        ceiling = {r["task"]: r for r in json.loads(CEILING.read_text()).get("rows", [])}
+    for path in CEILINGS:
+        if path.exists():
+            ceiling.update({r["task"]: r for r in json.loads(path.read_text()).get("rows", [])})
     p1, pspl = paper["table1_success"], paper["appendix_spl_and_combinations"]
     out = ["# Table 1: success rate (and SPL) of VFS + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
@@ -68,8 +69,11 @@ def table2_md(meta, rows, transfer, paper) -> str:
 
 def learning_curves(results: pathlib.Path, curves: dict, preset) -> None:
     """One PNG per task: evaluation success against high-level steps per run, mean +- std over seeds."""
-    import matplotlib
-
+    try:
+        import matplotlib
+    except ImportError:  # the GPU image may lack it; the curves are in curves.json either way
+        print("matplotlib is not installed: no learning-curve PNGs (the data is in curves.json)")
+        return
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

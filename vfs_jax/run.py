@@ -27,6 +27,7 @@ def write_json(path, payload) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(payload, f, indent=1, default=_jsonable)
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 

@@ -13,7 +13,16 @@ import jax.numpy as jnp
 from envs.maze import constants as C
 from envs.maze.grid import per_direction, shift
 from vfs_jax.skills.library import GAMMA, Skill
-from vfs_jax.skills.oracle import INF, launch_mask, library_arrays, nav_passable, param, precondition, success
+from vfs_jax.skills.oracle import (
+    INF,
+    OraclePolicy,
+    launch_mask,
+    library_arrays,
+    nav_passable,
+    param,
+    precondition,
+    success,
+)
 
 _DIRS = jnp.asarray(C.DIR_TO_VEC)
 
@@ -71,14 +80,8 @@ def exact_values(state, library: tuple[Skill, ...], gamma: float = GAMMA):
 
 
 @dataclass(frozen=True)
-class ReferencePolicy:
-    """The first oracle policy: one reverse-BFS distance map per execution, greedy descent on it."""
-
-    library: tuple[Skill, ...]
-
-    @property
-    def gated(self) -> tuple[bool, ...]:
-        return (True,) * len(self.library)
+class ReferencePolicy(OraclePolicy):
+    """The first oracle policy: one int32 reverse-BFS distance map per execution, greedy descent on it."""
 
     def begin(self, state, skill):
         p = library_arrays(self.library)

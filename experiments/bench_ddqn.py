@@ -1,0 +1,57 @@
+"""Throughput of the VFS + DDQN training loop: high-level transitions/s and gradient updates/s.
+
+    python -m experiments.bench_ddqn --preset cpu --task MultiRoom-N6 --json docs/bench_ddqn_cpu.json
+
+Times one compiled `chunk` (vmapped over the preset's seeds x sweep configs, as `train_maze` runs it)
+after a warm-up chunk, and the compile time of the chunk.
+"""
+
+import argparse
+import time
+
+import jax
+
+from experiments import runinfo
+from experiments.train_maze import PRESETS, TABLE1, _compiled, _hp_grid
+
+
+def bench(preset_name: str, task: str, repeats: int = 2) -> dict:
+    p = PRESETS[preset_name]
+    _, init, chunk, _ = _compiled(task, p.ddqn)
+    hp, cfg_of_run = _hp_grid(p.sweep, p.seeds)
+    runs = len(cfg_of_run)
+    state = init(jax.random.split(jax.random.PRNGKey(0), runs), hp)
+    t0 = time.perf_counter()
+    compiled = chunk.lower(state, hp).compile()
+    compile_s = time.perf_counter() - t0
+    state, m = jax.block_until_ready(compiled(state, hp))  # warm-up: fills the replay past learning_starts
+    times = []
+    for _ in range(repeats):
+        u0 = int(m["updates"].sum())
+        t0 = time.perf_counter()
+        state, m = jax.block_until_ready(compiled(state, hp))
+        times.append(time.perf_counter() - t0)
+    t = min(times)
+    trans = runs * p.ddqn.n_envs * p.ddqn.iters_per_chunk
+    return {"preset": preset_name, "task": task, "runs": runs, "n_envs": p.ddqn.n_envs, "compile_s": compile_s,
+            "chunk_s": t, "transitions_per_s": trans / t, "updates_per_s": (int(m["updates"].sum()) - u0) / t,
+            "low_level_steps_per_s": int(m["low_steps"].sum()) / t}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
+    ap.add_argument("--task", choices=TABLE1, default="MultiRoom-N6")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    r = bench(a.preset, a.task)
+    info = runinfo.meta()
+    print(f"{a.preset} {a.task} on {info['backend']} {info['device_kind']}: {r['runs']} runs x {r['n_envs']} envs, "
+          f"{r['transitions_per_s']:,.0f} SMDP transitions/s, {r['updates_per_s']:,.0f} updates/s, "
+          f"{r['low_level_steps_per_s']:,.0f} low-level steps/s, compile {r['compile_s']:.1f} s")
+    runinfo.write_json(a.json, {**info, "rows": [r]})
+    return r
+
+
+if __name__ == "__main__":
+    main()
