@@ -9,6 +9,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 CEILINGS = (ROOT / "docs" / "oracle_ceiling_cpu.json", ROOT / "docs" / "oracle_ceiling_goal_cpu.json")  # oracle_ceiling
 
 
+PARTIAL = " PARTIAL: written while the run went on; tasks not listed had not finished."
+
+
 def _fmt(r):
     lo, hi = r["ci95"]
     return f"{r['success']:.2f} [{lo:.2f}, {hi:.2f}]"
@@ -18,7 +21,9 @@ def _header(meta):
     return (f"Command: `{meta['command']}`; preset `{meta['preset']}`"
             f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
             f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
-            f"{meta.get('wall_s', 0) / 60:.1f} min; critics `{meta['critics']}`, policies `{meta['policies']}`.\n\n")
+            f"{meta.get('wall_s', 0) / 60:.1f} min; critics `{meta['critics']}`, policies `{meta['policies']}`."
+            f"{PARTIAL if meta.get('partial') else ''}"
+            "\n\n")
 
 
 def table1_md(meta, rows, paper, cols) -> str:
@@ -83,18 +88,45 @@ def learning_curves(results: pathlib.Path, curves: dict, preset) -> None:
             continue
         x = np.array([p[0] for p in pts])
         ys = np.stack([p[1] for p in pts])  # [points, runs]
-        fig, ax = plt.subplots(figsize=(5, 3.2))
+        fig, ax = plt.subplots(figsize=(7, 3.2))
         n_cfg = len(preset.sweep)
         for i in range(n_cfg):
             y = ys[:, i * preset.seeds:(i + 1) * preset.seeds]
             m, s = y.mean(1), y.std(1)
-            ax.plot(x, m, label=f"config {i}: {preset.sweep[i]}" if n_cfg > 1 else "mean over seeds")
-            ax.fill_between(x, m - s, m + s, alpha=0.2)
+            c = preset.sweep[i]
+            label = f"lr {c['lr']:g}, gamma {c['gamma']:g}, target {c['target_period']}" if n_cfg > 1 else "mean"
+            ax.plot(x, m, marker="o", ms=3, label=label)
+            ax.fill_between(x, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1), alpha=0.15)
         ax.set_xlabel("high-level steps per run")
         ax.set_ylabel("success (eps 0.05)")
         ax.set_ylim(-0.02, 1.02)
-        ax.set_title(f"{task} ({preset.name}{', reduced' if preset.name != 'full' else ''})", fontsize=9)
-        ax.legend(fontsize=5)
+        ax.set_title(f"{task} ({preset.name}{', reduced' if preset.name != 'full' else ''}; mean +- std over "
+                     f"{preset.seeds} seeds)", fontsize=8)
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         fig.tight_layout()
         fig.savefig(results / f"curve_{task}.png", dpi=110)
         plt.close(fig)
+
+
+def main(argv=None):
+    """Re-render the markdown tables and the curves from a results folder's JSON files (no training)."""
+    import argparse
+
+    from experiments.train_maze import PAPER, PAPER_COL, PRESETS
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("results", nargs="?", default=str(ROOT / "results" / "maze"))
+    a = ap.parse_args(argv)
+    res = pathlib.Path(a.results)
+    t1 = json.loads((res / "table1.json").read_text())
+    t2 = json.loads((res / "table2.json").read_text())
+    preset = PRESETS[t1["preset"]]
+    meta = {k: v for k, v in t1.items() if k not in ("rows", "paper", "paper_spl")}
+    (res / "table1.md").write_text(table1_md(meta, t1["rows"], PAPER, PAPER_COL))
+    (res / "table2.md").write_text(table2_md({**meta, **{k: t2[k] for k in ("wall_s",) if k in t2}}, t2["rows"],
+                                             preset.transfer, PAPER))
+    learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
+
+
+if __name__ == "__main__":
+    main()

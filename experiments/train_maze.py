@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 import envs.maze as M
 from experiments import runinfo
+from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
 from vfs_jax.rl.ddqn import DDQNConfig, HParams, Trainer
@@ -106,11 +107,15 @@ def _compiled(task: str, cfg: DDQNConfig):
 class TaskRun:
     """One task's vmapped training (all configs x seeds) and its evaluations."""
 
-    def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int):
+    def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None):
         self.p, self.task = preset, task
         self.env = M.make(task)
         self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn)
-        self.hp, self.cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
+        hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
+        self.mesh = shard.mesh(devices)
+        self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
+        self.hp = shard.put(shard.pad(hp, self.n_real, self.mesh), self.mesh)
+        self.cfg_of_run = np.concatenate([cfg_of_run, np.full(shard.padded(self.n_real, self.mesh) - self.n_real, -1)])
         self.n_runs = len(self.cfg_of_run)
         self.key = jax.random.fold_in(jax.random.PRNGKey(base_seed), TABLE1.index(task) if task in TABLE1 else 99)
         config = {"preset": preset.name, "task": task, "ddqn": dataclasses.asdict(preset.ddqn),
@@ -127,7 +132,8 @@ class TaskRun:
         return self._evals[env.name]
 
     def _eval(self, env, layouts, salt, eps, cap=None):
-        keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_runs)
+        keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_real)
+        keys = shard.put(shard.pad(keys, self.n_real, self.mesh), self.mesh)
         out = self._eval_fn(env)(self.state.params, layouts, keys, jnp.float32(eps), jnp.int32(cap or env.max_steps))
         return jax.device_get(out)
 
@@ -135,7 +141,8 @@ class TaskRun:
         """Train (or resume) to the preset's chunk count; `stop_after` ends early after that many chunks in
         all (what an interruption at a chunk boundary leaves behind)."""
         t0 = time.perf_counter()
-        keys = jax.random.split(jax.random.fold_in(self.key, 0), self.n_runs)
+        keys = shard.pad(jax.random.split(jax.random.fold_in(self.key, 0), self.n_real), self.n_real, self.mesh)
+        keys = shard.put(keys, self.mesh)
         state, history = self.run.resume(lambda: self.init(keys, self.hp))
         curve_layouts = _layouts(self.env, jax.random.fold_in(self.key, 1), self.p.layouts)
         end = self.p.chunks if stop_after is None else min(stop_after, self.p.chunks)
@@ -145,13 +152,14 @@ class TaskRun:
             state, m = self.chunk(state, self.hp)
             m = jax.device_get(m)
             Run.check_finite(m, c)
+            m = jax.tree.map(lambda x: np.asarray(x)[: self.n_real], m)
             rec = {"chunk": c + 1, "transitions_per_run": (c + 1) * self.p.ddqn.iters_per_chunk * self.p.ddqn.n_envs,
                    "train_success": (m["successes"] / np.maximum(m["episodes"], 1)).tolist(),
                    "loss": m["loss"].tolist(), "updates": m["updates"].tolist()}
             if (c + 1) % self.p.eval_every == 0 or c + 1 == self.p.chunks:
                 self.state = state
                 ev = self._eval(self.env, curve_layouts, 2, 0.05, self.p.curve_cap)
-                rec["eval_success"] = np.asarray(ev["success"]).mean(axis=1).tolist()
+                rec["eval_success"] = np.asarray(ev["success"])[: self.n_real].mean(axis=1).tolist()
             history.append(rec)
             self.run.save(c + 1, state, history)
             bar.set_postfix(train_succ=f"{np.mean(rec['train_success']):.2f}", loss=f"{np.mean(rec['loss']):.3g}")
@@ -165,7 +173,7 @@ class TaskRun:
             return 0
         val = _layouts(self.env, jax.random.fold_in(self.key, 3), self.p.layouts)
         ev = self._eval(self.env, val, 4, 0.05)
-        per_run = np.asarray(ev["success"]).mean(axis=1)
+        per_run = np.asarray(ev["success"]).mean(axis=1)  # padding runs have config -1: never chosen
         self.sweep_scores = [float(per_run[self.cfg_of_run == i].mean()) for i in range(len(self.p.sweep))]
         return int(np.argmax(self.sweep_scores))
 
@@ -194,6 +202,7 @@ def main(argv=None):
     ap.add_argument("--policies", choices=POLICIES, default="oracle")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
+    ap.add_argument("--devices", type=int, default=None, help="local devices to spread the runs over (default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
@@ -219,7 +228,7 @@ def main(argv=None):
 
     table1, sweep_log, curves, trained = {}, {}, {}, {}
     for task in tasks:
-        tr = TaskRun(preset, task, out, base_seed=0).train()
+        tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices).train()
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}

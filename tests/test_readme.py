@@ -20,3 +20,9 @@ def test_readme_python_blocks_run_as_written():
         except Exception as e:  # name the block, keep the traceback
             raise AssertionError(f"README python block {i} failed: {type(e).__name__}: {e}\n{code}") from e
     assert ns["z"].shape == (13,) and ns["rgb"].shape == (64, 64, 3)
+
+
+def test_readme_states_what_the_render_matches():
+    text = README.read_text()
+    assert "get_frame(highlight=False)" in text  # not minigrid's default render(), which shades the view
+    assert "pixel-identical render," not in text
