@@ -60,8 +60,12 @@ class Preset:
     results: str  # where the tables go
 
 
-_SWEEP = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 600, "target_period": 500}
-               for lr in (2.5e-4, 1e-3) for g in (0.9, 0.99))
+# The cpu preset's sweep: a first 4-config cpu run (lr 2.5e-4 / 1e-3 x gamma 0.9 / 0.99, results/maze_sweep4,
+# MultiRoom N2 and N4) chose lr 1e-3, gamma 0.9 on both, with gamma 0.99 unstable; so the compute goes to
+# longer training of the two configs around it.
+_SWEEP = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period": 500} for g in (0.9, 0.95))
+_SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
+                    for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 2,
                     DDQNConfig(n_envs=16, iters_per_chunk=20, buffer_size=4096, batch_size=64, learning_starts=128,
@@ -72,12 +76,12 @@ PRESETS = {
     "cpu": Preset("cpu", TABLE1, 5,
                   DDQNConfig(n_envs=32, iters_per_chunk=200, buffer_size=50_000, batch_size=128, learning_starts=2000,
                              updates_per_iter=4),
-                  chunks=10, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
+                  chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
                               learning_starts=5000, updates_per_iter=2),
-                   chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP,
+                   chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
                    transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
 }
 
