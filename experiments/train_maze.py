@@ -206,6 +206,7 @@ def main(argv=None):
     ap.add_argument("--policies", choices=POLICIES, default="oracle")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
+    ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
     ap.add_argument("--devices", type=int, default=None, help="local devices to spread the runs over (default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
@@ -221,6 +222,8 @@ def main(argv=None):
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
         results = pathlib.Path(a.out) / "results"
+    if a.results:
+        results = pathlib.Path(a.results)
     t_start = time.perf_counter()
     args = argv if argv is not None else sys.argv[1:]
     command = " ".join(["python -m experiments.train_maze", *args])
