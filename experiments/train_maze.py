@@ -233,7 +233,7 @@ def main(argv=None):
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
           file=sys.stderr)
 
-    table1, sweep_log, curves, trained = {}, {}, {}, {}
+    table1, table2, sweep_log, curves, trained = {}, {}, {}, {}, {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices).train()
         best = tr.best_config()
@@ -247,18 +247,15 @@ def main(argv=None):
         print(f"{task}: success {table1[task]['eps_0.05']['success']:.2f} (eps 0.05), "
               f"{table1[task]['eps_0.0']['success']:.2f} (eps 0), SPL {table1[task]['eps_0.05']['spl']:.2f}",
               file=sys.stderr)
-        meta["wall_s"] = time.perf_counter() - t_start
-        write_outputs(results, {**meta, "partial": True}, preset, table1, {}, sweep_log, curves)  # after every task
-    table2 = {}
-    if preset.transfer and preset.transfer[0] in trained:
-        src, targets = preset.transfer
-        tr, best = trained[src]
-        for t in targets:
-            table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+        if preset.transfer and task == preset.transfer[0]:  # Table 2 as soon as its source is trained
+            for t in preset.transfer[1]:
+                table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+        for t in table2:  # HRL-Target: the target task's own trained policy, once it exists
             if t in table1:
                 table2[t]["hrl_target"] = table1[t]["eps_0.05"]
-    meta["wall_s"] = time.perf_counter() - t_start
-    write_outputs(results, {**meta, "partial": False}, preset, table1, table2, sweep_log, curves)
+        meta["wall_s"] = time.perf_counter() - t_start
+        last = task == tasks[-1]
+        write_outputs(results, {**meta, "partial": not last}, preset, table1, table2, sweep_log, curves)
     return table1, table2
 
 
