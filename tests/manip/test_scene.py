@@ -60,7 +60,7 @@ def test_names_and_configs_fail_clearly():
         manip.make("Tabletop-O5", n_on_table=11)
     with pytest.raises(ValueError, match="unknown EnvConfig field"):
         manip.make("Tabletop-O5", objects=3)
-    with pytest.raises(ValueError, match="n_distractors must be in 0..5"):
+    with pytest.raises(ValueError, match="n_distractors must be an int in 0..5"):
         manip.SceneConfig(n_distractors=9)
 
 
