@@ -9,7 +9,8 @@ For each task, the seeds (x the preset's hyper-parameter sweep) train in one vma
 reported on 20 held-out layouts x the seeds (App. A.1). Zero-shot transfer (Table 2) evaluates the
 policies trained on the source task (KeyCorridorGoal-S6R3) on the target tasks with no updates.
 Writes `<results>/table1.{json,md}`, `table2.{json,md}`, `sweep.json` and a learning-curve PNG per
-task; `smoke` writes under runs/, never over results/.
+task once every task is done (`<results>/partial/` after each task until then); `smoke` writes under
+runs/, never over results/.
 """
 
 import argparse
@@ -255,7 +256,9 @@ def main(argv=None):
                 table2[t]["hrl_target"] = table1[t]["eps_0.05"]
         meta["wall_s"] = time.perf_counter() - t_start
         last = task == tasks[-1]
-        write_outputs(results, {**meta, "partial": not last}, preset, table1, table2, sweep_log, curves)
+        # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
+        write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, table1,
+                      table2, sweep_log, curves)
     return table1, table2
 
 
