@@ -138,6 +138,13 @@ def greedy(q, z, cfg: DDQNConfig):
     return jnp.argmax(q, axis=-1).astype(jnp.int32)
 
 
+def eps_greedy(k_explore, k_random, q, z, eps, cfg: DDQNConfig):
+    """int32[n]: a uniformly random skill with probability eps, else the greedy one (training and evaluation)."""
+    n, k = q.shape
+    explore = jax.random.uniform(k_explore, (n,)) < eps
+    return jnp.where(explore, jax.random.randint(k_random, (n,), 0, k), greedy(q, z, cfg))
+
+
 @dataclass(frozen=True)
 class Trainer:
     cfg: DDQNConfig
@@ -162,6 +169,10 @@ class Trainer:
 
     def _z(self, states):
         return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
+
+    def execute_batch(self, states, skills):
+        """One skill per env of the batch (`vfs_jax.skills.execute`, vmapped)."""
+        return jax.vmap(lambda s, o: execute(self.env, s, o, self.policy, self.library))(states, skills)
 
     def init(self, key, hp: HParams) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)
@@ -207,10 +218,8 @@ class Trainer:
         key, k_eps, k_rand, k_upd = jax.random.split(ts.key, 4)
         states = ts.envs.env_state
         z = self._z(states)
-        q = self.qnet.apply(ts.params, z)
-        explore = jax.random.uniform(k_eps, (c.n_envs,)) < epsilon(c, hp, ts.iters)
-        a = jnp.where(explore, jax.random.randint(k_rand, (c.n_envs,), 0, len(self.library)), greedy(q, z, c))
-        res = jax.vmap(lambda s, o: execute(self.env, s, o, self.policy, self.library))(states, a)
+        a = eps_greedy(k_eps, k_rand, self.qnet.apply(ts.params, z), z, epsilon(c, hp, ts.iters), c)
+        res = self.execute_batch(states, a)
         z2 = self._z(res.state)
         buf = replay.add(ts.buffer, {"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
                                      "trunc": res.truncated, "k": res.steps})

@@ -8,8 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze.bfs import optimal_steps
-from vfs_jax.rl.ddqn import Trainer, greedy
-from vfs_jax.skills.executor import execute
+from vfs_jax.rl.ddqn import Trainer, eps_greedy
 
 
 def episodes(tr: Trainer, params, layouts, key, eps, cap=None):
@@ -28,9 +27,7 @@ def episodes(tr: Trainer, params, layouts, key, eps, cap=None):
         states, done, success, steps, skills, key, t = c
         key, k1, k2 = jax.random.split(key, 3)
         z = tr._z(states)
-        a = greedy(tr.qnet.apply(params, z), z, tr.cfg)
-        a = jnp.where(jax.random.uniform(k1, (n,)) < eps, jax.random.randint(k2, (n,), 0, len(tr.library)), a)
-        res = jax.vmap(lambda s, o: execute(tr.env, s, o, tr.policy, tr.library))(states, a)
+        res = tr.execute_batch(states, eps_greedy(k1, k2, tr.qnet.apply(params, z), z, eps, tr.cfg))
         live = ~done
         states = jax.tree.map(lambda new, old: jnp.where(live.reshape((n,) + (1,) * (new.ndim - 1)), new, old),
                               res.state, states)
