@@ -77,16 +77,22 @@ def _check_id(skill, k: int):
         raise ValueError(f"execute: skill id must be in [0, {k}) for a library of {k} skills, got {int(s)}")
 
 
-def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while") -> SkillResult:
+def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while",
+            trace: bool = False):
     """Run skill id `skill` from `state` with `policy`. `mode`: "while" (a `while_loop`) or "scan" (a
-    masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster."""
+    masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster.
+    `trace=True` (scan mode) also returns the per-step record [tau]: `alive` (the step was taken),
+    `pos`, `dir` before it, `action`, `pos2`, `dir2` and `success` after it."""
     if mode not in MODES:
         raise ValueError(f"execute: mode must be one of {MODES}, got {mode!r}")
+    if trace and mode != "scan":
+        raise ValueError("execute: trace=True needs mode='scan' (a while_loop keeps no per-step record)")
     k = len(library)
     gated = np.asarray(policy.gated, bool)
     if gated.shape != (k,):
         raise ValueError(f"execute: policy.gated must have one entry per skill ({k}), got {gated.shape}")
     _check_id(skill, k)
+    skill_in = skill
     skill = jnp.asarray(skill, jnp.int32)
     valid = (skill >= 0) & (skill < k)
     sid = jnp.clip(skill, 0, k - 1)
@@ -100,15 +106,19 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
     else:
         may = learned_may
     runs = valid & present(state, obj) & may
-    ctx = policy.begin(state, sid)
+    # a concrete id reaches the policy as a Python int, so a mixed policy traces only that skill's branch
+    psid = int(skill_in) if isinstance(skill_in, (int, np.integer)) else sid
+    ctx = policy.begin(state, psid)
     zero = jnp.zeros((), jnp.int32)
 
-    def body(c):
+    def step(c):
         s, t, _, rew, _, _ = c
-        a = jnp.where(runs, policy.act(ctx, s, sid), C.DONE)
+        a = jnp.where(runs, policy.act(ctx, s, psid), C.DONE)
         ts = env.step(s, a)
         succ = oracle.success(ts.state, kind, obj)
-        return ts.state, t + 1, succ, rew + ts.reward, ts.terminated, ts.truncated
+        return (ts.state, t + 1, succ, rew + ts.reward, ts.terminated, ts.truncated), a
+
+    body = lambda c: step(c)[0]
 
     def more(c):
         _, t, succ, _, term, trunc = c
@@ -119,9 +129,14 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
         out = jax.lax.while_loop(more, body, init)
     else:
         def scan_body(c, _):
-            return jax.tree.map(lambda n, o: jnp.where(more(c), n, o), body(c), c), None
+            alive = more(c)
+            new, a = step(c)
+            rec = {"alive": alive, "pos": c[0].agent_pos, "dir": c[0].agent_dir, "action": a,
+                   "pos2": new[0].agent_pos, "dir2": new[0].agent_dir, "success": new[2]} if trace else None
+            return jax.tree.map(lambda n, o: jnp.where(alive, n, o), new, c), rec
 
-        out = jax.lax.scan(scan_body, init, None, length=int(p["tau"].max()))[0]
+        out, rec = jax.lax.scan(scan_body, init, None, length=int(p["tau"].max()))
     s, t, succ, rew, term, trunc = out
-    return SkillResult(state=s, steps=t, success=succ & valid, reward=rew, terminated=term, truncated=trunc,
-                       ran=runs)
+    res = SkillResult(state=s, steps=t, success=succ & valid, reward=rew, terminated=term, truncated=trunc,
+                      ran=runs)
+    return (res, rec) if trace else res

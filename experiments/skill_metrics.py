@@ -1,0 +1,108 @@
+"""Held-out measurements of the learned skills and critics against the oracle, and their figures.
+
+Per skill: success within tau of the learned policy against the oracle's from the same states, mean
+steps against the oracle's BFS steps; the critic's mean |V_hat - return of the same policy|, mean
+|V_hat - exact oracle value| and three-way accuracy (achieved / runnable / not runnable) against the
+exact labels. A skill whose object never appears in the held-out states is reported untested.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vfs_jax.repr.critics import classify
+from vfs_jax.rl.policy_eval import exact_labels, skill_returns
+from vfs_jax.skills import OraclePolicy, default_library
+from vfs_jax.skills.executor import present
+from vfs_jax.skills.oracle import exact_values
+from vfs_jax.skills.starts import StartSampler, filled
+from vfs_jax.vfs import skill_obs
+
+BATCH = 250
+
+
+def _measure(policy, critics, cparams, states):
+    lib = critics.library
+    ret, steps, succ = skill_returns(states, policy, lib, critics.gamma)
+    oret, osteps, osucc = skill_returns(states, OraclePolicy(lib), lib, critics.gamma)
+    v_hat = critics(cparams, skill_obs(states))
+    exact = jax.vmap(lambda s: exact_values(s, lib, critics.gamma))(states)
+    labels = exact_labels(states, lib)
+    pres = jax.vmap(lambda s: jnp.stack([present(s, sk.obj) for sk in lib]))(states)
+    return {"ret": ret, "steps": steps, "succ": succ, "oret": oret, "osteps": osteps, "osucc": osucc,
+            "v_hat": v_hat, "exact": exact, "labels": labels, "present": pres}
+
+
+def evaluate(p, policy, critics, cparams, key) -> dict:
+    lib = default_library()
+    sampler = StartSampler(p.tasks, p.walkers, p.held_out * len(p.tasks), size=getattr(p, "size", 25))
+    st = filled(sampler, key)
+    states, task = st.pool, np.asarray(st.pool_task)
+    n = task.shape[0]
+    bind = lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
+    measure = jax.jit(lambda pp, cp, s: _measure(bind(pp), critics, cp, s))
+    fn = lambda s: measure(getattr(policy, "params", ()), cparams, s)
+    parts = []
+    for i in range(0, n, BATCH):
+        idx = np.arange(i, min(i + BATCH, n))
+        idx = np.concatenate([idx, np.full(BATCH - len(idx), idx[-1])])  # one compiled shape
+        out = jax.device_get(fn(jax.tree.map(lambda x: x[idx], states)))
+        parts.append({k: v[: min(BATCH, n - i)] for k, v in out.items()})
+    r = {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+    lo, hi = critics.thresholds
+    cls = np.asarray(classify(jnp.asarray(r["v_hat"]), lo, hi))
+    skills = {}
+    for j, sk in enumerate(lib):
+        seen = r["present"][:, j]
+        row = {"kind": sk.kind, "states_with_object": int(seen.sum())}
+        if not seen.any():
+            skills[sk.name] = {**row, "tested": False, "note": "its object appears in no held-out state"}
+            continue
+        both = r["succ"][:, j] & r["osucc"][:, j]
+        row.update(
+            tested=True, success=float(r["succ"][:, j].mean()), oracle_success=float(r["osucc"][:, j].mean()),
+            success_ratio=float(r["succ"][:, j].sum() / max(r["osucc"][:, j].sum(), 1)),
+            mean_steps=float(r["steps"][both, j].mean()) if both.any() else None,
+            oracle_steps=float(r["osteps"][both, j].mean()) if both.any() else None,
+            critic_mae_return=float(np.abs(r["v_hat"][:, j] - r["ret"][:, j]).mean()),
+            critic_mae_exact=float(np.abs(r["v_hat"][:, j] - r["exact"][:, j]).mean()),
+            critic_accuracy=float((cls[:, j] == r["labels"][:, j]).mean()),
+            per_task_success={t: [float(r["succ"][task == i, j].mean()), float(r["osucc"][task == i, j].mean())]
+                              for i, t in enumerate(p.tasks)},
+        )
+        skills[sk.name] = row
+    rng = np.random.default_rng(0)
+    sub = rng.choice(n, size=min(n, 3000), replace=False)
+    return {"held_out_states": int(n), "per_task": p.held_out, "tasks": list(p.tasks), "thresholds": [lo, hi],
+            "gamma": critics.gamma, "skills": skills,
+            "calibration": {"v_hat": r["v_hat"][sub].tolist(), "ret": r["ret"][sub].tolist()}}
+
+
+def figures(results, metrics, ghist, chist, preset):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    ax[0].plot([h["chunk"] for h in ghist], [h["success"] for h in ghist])
+    ax[0].set(xlabel="chunk", ylabel="training success (sampled actions)", title=f"GoTo A2C ({preset})")
+    ax[1].semilogy([h["chunk"] for h in chist], [h["loss"] for h in chist])
+    ax[1].set(xlabel="chunk", ylabel="critic MSE", title=f"critics ({preset})")
+    fig.tight_layout()
+    fig.savefig(results / "curves.png", dpi=90)
+    plt.close(fig)
+    lib = default_library()
+    v, ret = np.asarray(metrics["calibration"]["v_hat"]), np.asarray(metrics["calibration"]["ret"])
+    kinds = sorted({s.kind for s in lib})
+    fig, ax = plt.subplots(1, len(kinds), figsize=(3 * len(kinds), 3), sharey=True)
+    for a, kind in zip(ax, kinds, strict=True):
+        cols = [j for j, s in enumerate(lib) if s.kind == kind]
+        a.scatter(ret[:, cols].ravel(), v[:, cols].ravel(), s=3, alpha=0.3)
+        a.plot([0, 1], [0, 1], "k--", lw=0.8)
+        a.set(title=kind, xlabel="return of the skill's policy")
+    ax[0].set_ylabel("V_hat")
+    fig.suptitle(f"critic calibration on held-out states ({preset})")
+    fig.tight_layout()
+    fig.savefig(results / "calibration.png", dpi=90)
+    plt.close(fig)

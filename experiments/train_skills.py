@@ -1,0 +1,160 @@
+"""Learned maze skills and critics: train the GoTo skills (A2C), then the critics of all 13 skills
+(policy evaluation), then measure both against the oracle on held-out start states.
+
+    python -m experiments.train_skills [--preset smoke|cpu|full] [--out DIR] [--results DIR]
+
+Writes `<out>/goto/` and `<out>/critics/` (orbax checkpoints, config, history; re-running resumes),
+and `<results>/metrics.json`, `curves.png`, `calibration.png`. `smoke` writes under --out only.
+"""
+
+import argparse
+import dataclasses
+import functools
+import pathlib
+import sys
+import time
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from experiments import runinfo
+from vfs_jax.repr.critics import LearnedCritics
+from vfs_jax.rl.actor_critic import A2C, A2CConfig
+from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
+from vfs_jax.run import Run, write_json
+from vfs_jax.skills import default_library
+from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
+from vfs_jax.skills.starts import TASKS, StartSampler, filled
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    tasks: tuple[str, ...]
+    walkers: int
+    pool: int
+    a2c: A2CConfig
+    goto_chunks: int
+    critic: CriticConfig
+    critic_chunks: int
+    held_out: int  # held-out states per task
+    shared: bool = True
+    results: str = "results/skills"
+    size: int = 25  # grids pad to size x size (the largest task's side)
+
+
+PRESETS = {
+    "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 8, 64,
+                    A2CConfig(n_envs=8, updates_per_chunk=10), 2, CriticConfig(batch=8, updates_per_chunk=5), 2,
+                    held_out=16, results="runs/skills/smoke/results", size=7),
+    "cpu": Preset("cpu", TASKS, 16, 16 * 8 * 16, A2CConfig(n_envs=16, updates_per_chunk=250), 24,
+                  CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 24, held_out=2000),
+    "full": Preset("full", TASKS, 64, 64 * 8 * 16, A2CConfig(n_envs=64, updates_per_chunk=250), 40,
+                   CriticConfig(batch=128, updates_per_chunk=100, lr=3e-3), 40, held_out=2000),
+}
+
+
+def _loop(run: Run, init_fn, chunk_fn, n_chunks: int, desc: str, record, total: int | None = None):
+    """Resume, then run chunks up to `n_chunks` with a bar and a checkpoint after each."""
+    state, history = run.resume(init_fn)
+    bar = tqdm(range(len(history), n_chunks), initial=len(history), total=total or n_chunks, desc=desc,
+               file=sys.stderr)
+    for c in bar:
+        t0 = time.perf_counter()
+        state, m = chunk_fn(state)
+        m = jax.device_get(m)
+        Run.check_finite(m, c)
+        rec = {"chunk": c + 1, "seconds": time.perf_counter() - t0, **record(m)}
+        history.append(rec)
+        run.save(c + 1, state, history)
+        bar.set_postfix({k: f"{v:.3g}" for k, v in rec.items() if isinstance(v, float) and k != "seconds"})
+    bar.close()
+    return state, history
+
+
+@functools.lru_cache(maxsize=None)
+def _jitted(learner):
+    """Compiled init / chunk / walker step of a learner (a frozen dataclass), once per process."""
+    return jax.jit(learner.init), jax.jit(learner.chunk), jax.jit(learner.sampler.step)
+
+
+def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None):
+    """The GoTo skills by A2C (resumes); `stop_after` ends after that many chunks in all."""
+    lib = default_library()
+    sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
+    a2c = A2C(p.a2c, SkillNet(goto_ids(lib), shared=p.shared), sampler)
+    init_fn, chunk_fn, step = _jitted(a2c)
+    config = {"preset": p.name, "tasks": p.tasks, "walkers": p.walkers, "pool": p.pool,
+              "a2c": dataclasses.asdict(p.a2c), "chunks": p.goto_chunks, "shared": p.shared}
+    run = Run(out / ("goto" if p.shared else "goto_per_skill"), config)
+    k_pool, k_init = jax.random.split(key)
+    init = lambda: init_fn(k_init, filled(sampler, k_pool, step))
+    rec = lambda m: {"success": float(m["successes"] / max(m["episodes"], 1)), "entropy": float(m["entropy"]),
+                     "aux": float(m["aux"]), "steps": float(m["steps"])}
+    n = p.goto_chunks if stop_after is None else min(stop_after, p.goto_chunks)
+    state, hist = _loop(run, init, chunk_fn, n, f"GoTo A2C ({p.name})", rec, p.goto_chunks)
+    run.close()
+    return a2c, state, hist
+
+
+def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params):
+    lib = default_library()
+    sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
+    ct = CriticTrainer(p.critic, LearnedCritics(lib), policy, sampler)
+    run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
+                                "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks})
+    init_fn, chunk_fn, step = _jitted(ct)
+    k_pool, k_init = jax.random.split(key)
+    init = lambda: init_fn(k_init, filled(sampler, k_pool, step), policy_params)
+    rec = lambda m: {"loss": float(m["loss"]), "mae": np.asarray(m["mae"]).tolist()}
+    state, hist = _loop(run, init, chunk_fn, p.critic_chunks, f"critics ({p.name})", rec)
+    run.close()
+    return ct, state, hist
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
+    ap.add_argument("--out", default=None, help="checkpoint folder (default runs/skills/<preset>)")
+    ap.add_argument("--results", default=None, help="where metrics and figures go (default: the preset's)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--goto-net", choices=("shared", "per-skill"), default="shared",
+                    help="one GoTo network conditioned on the skill, or one network per skill")
+    ap.add_argument("--only", choices=("goto", "all"), default="all", help="goto: stop after the GoTo phase")
+    a = ap.parse_args(argv)
+    p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    p = dataclasses.replace(p, shared=a.goto_net == "shared")
+    out = pathlib.Path(a.out or f"runs/skills/{p.name}")
+    results = pathlib.Path(a.results) if a.results else (out / "results" if a.out and p.name == "smoke"
+                                                         else ROOT / p.results)
+    meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
+            "command": " ".join(["python -m experiments.train_skills", *(argv if argv is not None else sys.argv[1:])])}
+    print(f"train_skills preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} on {meta['backend']}",
+          file=sys.stderr)
+    t0 = time.perf_counter()
+    key = jax.random.PRNGKey(a.seed)
+    a2c, gs, ghist = train_goto(p, out, jax.random.fold_in(key, 0))
+    t_goto = time.perf_counter() - t0
+    if a.only == "goto":
+        return ghist
+    ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
+                                  gs.params)
+    policy = LearnedPolicy(default_library(), a2c.net, gs.params)
+    t_critics = time.perf_counter() - t0 - t_goto
+    from experiments.skill_metrics import evaluate, figures
+
+    metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed))
+    t_eval = time.perf_counter() - t0 - t_goto - t_critics
+    meta.update(wall_s=time.perf_counter() - t0, goto_s=t_goto, critics_s=t_critics, eval_s=t_eval)
+    results.mkdir(parents=True, exist_ok=True)
+    write_json(results / "metrics.json", {**meta, **metrics, "goto_curve": ghist, "critic_curve": chist})
+    figures(results, metrics, ghist, chist, p.name)
+    print(f"wrote {results}/metrics.json ({meta['wall_s']:.0f} s)", file=sys.stderr)
+    return metrics
+
+
+if __name__ == "__main__":
+    main()

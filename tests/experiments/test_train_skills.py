@@ -1,0 +1,58 @@
+"""`experiments.train_skills`: the smoke preset end to end, exact resume, refusals, bad arguments."""
+
+import dataclasses
+import json
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from experiments import train_skills as T
+from vfs_jax.run import CorruptCheckpoint
+
+pytestmark = pytest.mark.xdist_group("train_skills")  # one worker: the compiles are shared
+SMOKE = T.PRESETS["smoke"]
+
+
+def test_smoke_end_to_end(tmp_path):
+    T.main(["--preset", "smoke", "--out", str(tmp_path)])
+    m = json.loads((tmp_path / "results" / "metrics.json").read_text())
+    assert m["preset"] == "smoke" and m["reduced"] is True and m["held_out_states"] == SMOKE.held_out
+    for name in ("GoTo(box)", "Pickup(box)", "Drop(box)"):
+        assert m["skills"][name]["tested"] is False  # no task holds a box
+    row = m["skills"]["GoTo(door)"]
+    assert row["tested"] and 0 <= row["success"] <= 1 and 0 <= row["critic_accuracy"] <= 1
+    assert {"goto_s", "critics_s", "eval_s", "wall_s"} <= set(m)
+    assert (tmp_path / "results" / "calibration.png").stat().st_size > 0
+    assert (tmp_path / "results" / "curves.png").stat().st_size > 0
+
+
+def test_resume_equals_uninterrupted_and_refusals(tmp_path):
+    key = jax.random.PRNGKey(5)
+    _, full, _ = T.train_goto(SMOKE, tmp_path / "a", key)
+    T.train_goto(SMOKE, tmp_path / "b", key, stop_after=1)  # interrupted after one chunk
+    _, resumed, hist = T.train_goto(SMOKE, tmp_path / "b", key)
+    assert len(hist) == SMOKE.goto_chunks
+    jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), np.asarray(y)), full.params,
+                 resumed.params)
+    # another config in the same folder is refused
+    with pytest.raises(ValueError, match="different config"):
+        T.train_goto(dataclasses.replace(SMOKE, a2c=dataclasses.replace(SMOKE.a2c, lr=3e-3)), tmp_path / "a", key)
+    # a damaged checkpoint gives a clear error and stays as it was
+    ck = tmp_path / "a" / "goto" / "checkpoints" / str(SMOKE.goto_chunks)
+    for f in ck.rglob("*"):
+        if f.is_file() and f.stat().st_size > 0:
+            f.write_bytes(b"garbage")
+    before = sorted(p.name for p in ck.rglob("*"))
+    with pytest.raises(CorruptCheckpoint):
+        T.train_goto(SMOKE, tmp_path / "a", key)
+    assert sorted(p.name for p in ck.rglob("*")) == before
+    shutil.rmtree(tmp_path / "b")
+
+
+@pytest.mark.parametrize("argv", [["--preset", "huge"], ["--goto-net", "both"], ["--only", "critics"]])
+def test_bad_arguments_fail_with_a_message(argv, capsys):
+    with pytest.raises(SystemExit):
+        T.main(argv)
+    assert "invalid choice" in capsys.readouterr().err

@@ -1,0 +1,78 @@
+"""Learned critics: an Embed over observations that can fit the exact values of a state set."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from vfs_jax.repr.critics import LearnedCritics, classify, thresholds
+from vfs_jax.rl.policy_eval import exact_labels, skill_returns
+from vfs_jax.skills import OraclePolicy, default_library
+from vfs_jax.skills.oracle import exact_values
+from vfs_jax.skills.starts import StartSampler, filled
+from vfs_jax.vfs import skill_obs, vfs
+
+LIB = default_library()
+
+
+def _states(n=32, seed=0):
+    sampler = StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=n, size=7)
+    return filled(sampler, jax.random.PRNGKey(seed)).pool
+
+
+def test_thresholds_separate_the_exact_classes():
+    lo, hi = thresholds(0.99, 50)
+    assert 0 < lo < 0.99 ** 50 < 0.99 < hi < 1
+    v = jnp.array([1.0, 0.99, 0.99 ** 50, 0.0])
+    assert classify(v, lo, hi).tolist() == [2, 1, 1, 0]
+    s = _states(8)
+    labels = np.asarray(exact_labels(s, LIB))
+    exact = np.asarray(jax.vmap(lambda x: exact_values(x, LIB))(s))
+    assert np.array_equal(np.asarray(classify(jnp.asarray(exact), lo, hi)), labels)
+
+
+def test_oracle_returns_are_the_exact_values():
+    s = _states(16)
+    ret, _, _ = skill_returns(s, OraclePolicy(LIB), LIB, 0.99)
+    exact = jax.vmap(lambda x: exact_values(x, LIB))(s)
+    np.testing.assert_allclose(np.asarray(ret), np.asarray(exact), atol=1e-6)
+
+
+def test_embed_interface_and_leading_dims():
+    c = LearnedCritics(LIB)
+    params = c.init(jax.random.PRNGKey(0))
+    obs = skill_obs(_states(8))
+    z = vfs(c, obs, params)
+    assert z.shape == (8, len(LIB)) and bool(jnp.all((z >= 0) & (z <= 1)))
+    two = jax.tree.map(lambda x: x.reshape((2, 4) + x.shape[1:]), obs)
+    np.testing.assert_allclose(np.asarray(vfs(c, two, params)).reshape(8, -1), np.asarray(z), atol=1e-6)
+    assert c.rounds.tolist() == [49 if s.kind == "drop" or s.name == "GoTo(goal)" else 50 if s.navigates else 0
+                                 for s in LIB]
+
+
+def test_critics_fit_the_exact_values_of_a_fixed_state_set():
+    c = LearnedCritics(LIB)
+    states = _states(32)
+    obs = skill_obs(states)
+    target = jax.vmap(lambda x: exact_values(x, LIB))(states)
+    params = c.init(jax.random.PRNGKey(1))
+    tx = optax.adam(3e-3)
+    opt = tx.init(params)
+
+    def loss(p):
+        return 0.5 * ((c(p, obs) - target) ** 2).mean()
+
+    @jax.jit
+    def steps(params, opt):
+        def one(carry, _):
+            p, o = carry
+            g = jax.grad(loss)(p)
+            u, o = tx.update(g, o, p)
+            return (optax.apply_updates(p, u), o), None
+        return jax.lax.scan(one, (params, opt), None, length=100)[0]
+
+    before = float(jnp.abs(c(params, obs) - target).mean())
+    for _ in range(4):
+        params, opt = steps(params, opt)
+    after = float(jnp.abs(c(params, obs) - target).mean())
+    assert after < 0.05 and after < before / 4, (before, after)

@@ -1,0 +1,108 @@
+"""The learned-skill machinery: value iteration over poses, the mixed policy, start states, traces."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs.maze as M
+from envs.maze import constants as C
+from envs.maze.grid import front_cells
+from vfs_jax.nets import NAV_ACTIONS, agent_pose, blank_agent, pad_grid, value_iteration
+from vfs_jax.skills import OraclePolicy, default_library, oracle
+from vfs_jax.skills.executor import execute
+from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
+from vfs_jax.skills.starts import TASKS, StartSampler, filled
+from vfs_jax.vfs import skill_obs
+
+LIB = default_library()
+ENV = M.make("MultiRoom-N4-S5")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_value_iteration_on_exact_maps_is_the_oracle(seed):
+    """Given the true achieved / passable maps, value iteration gives gamma ** BFS steps and its greedy
+    moves reach the goal in exactly the oracle's number of steps."""
+    s = ENV.reset(jax.random.PRNGKey(seed))
+    k = LIB.index(next(sk for sk in LIB if sk.name == "GoTo(door)"))
+    a = oracle.launch_mask(s, oracle.GOTO, C.DOOR).astype(jnp.float32)
+    p = oracle.nav_passable(front_cells(s.grid)).astype(jnp.float32)
+    v, q = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50)
+    x, y, d = (int(t) for t in (s.agent_pos[0], s.agent_pos[1], s.agent_dir))
+    exact = float(oracle.exact_values(s, LIB)[k])
+    assert abs(float(v[x, y, d]) - exact) < 1e-5
+    st, n = s, 0
+    while not bool(oracle.success(st, oracle.GOTO, C.DOOR)) and n < 50:
+        st = ENV.step(st, NAV_ACTIONS[int(jnp.argmax(q[st.agent_pos[0], st.agent_pos[1], st.agent_dir]))]).state
+        n += 1
+    assert exact == pytest.approx(0.99 ** n, rel=1e-5)
+
+
+def test_pad_blank_and_pose():
+    s = ENV.reset(jax.random.PRNGKey(0))
+    img = skill_obs(s).image
+    assert agent_pose(img) == tuple(int(t) for t in (s.agent_pos[0], s.agent_pos[1], s.agent_dir))
+    assert int(blank_agent(img)[s.agent_pos[0], s.agent_pos[1], 0]) == C.EMPTY
+    small = M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0)).grid
+    big = pad_grid(small, 25)
+    assert big.shape == (25, 25, 3) and np.array_equal(big[:7, :7], small) and (big[7:, :, 0] == C.WALL).all()
+    with pytest.raises(ValueError, match="does not fit"):
+        pad_grid(big, 7)
+
+
+def test_learned_policy_gates_and_branches():
+    net = SkillNet(goto_ids(LIB))
+    pol = LearnedPolicy(LIB, net, net.init(jax.random.PRNGKey(0)))
+    assert pol.gated == tuple(sk.kind != "goto" for sk in LIB)
+    s = ENV.reset(jax.random.PRNGKey(2))
+    for i in (0, 4, 5, 11):  # a concrete id traces one branch; a traced id both: same execution
+        a = execute(ENV, s, i, pol, LIB)
+        b = jax.jit(lambda o: execute(ENV, s, o, pol, LIB))(jnp.int32(i))
+        assert int(a.steps) == int(b.steps) and bool(a.success) == bool(b.success)
+    # the given skills are the oracle's
+    for i in (5, 11):
+        a, o = execute(ENV, s, i, pol, LIB), execute(ENV, s, i, OraclePolicy(LIB), LIB)
+        assert int(a.steps) == int(o.steps) and bool(a.success) == bool(o.success)
+
+
+def test_trace_matches_the_execution():
+    s = ENV.reset(jax.random.PRNGKey(3))
+    for i in range(len(LIB)):
+        plain = execute(ENV, s, i, OraclePolicy(LIB), LIB, "scan")
+        res, rec = execute(ENV, s, i, OraclePolicy(LIB), LIB, "scan", trace=True)
+        assert int(res.steps) == int(plain.steps) == int(rec["alive"].sum())
+        assert bool(rec["success"][int(res.steps) - 1]) == bool(plain.success)
+    with pytest.raises(ValueError, match="trace=True needs mode='scan'"):
+        execute(ENV, s, 0, OraclePolicy(LIB), LIB, "while", trace=True)
+
+
+def test_start_states_cover_tasks_and_mid_task_situations():
+    sampler = StartSampler(("KeyCorridorGoal-S3R3", "MultiRoom-N2-S4"), walkers=16, pool_size=16 * 2 * 6)
+    st = filled(sampler, jax.random.PRNGKey(0))
+    task = np.asarray(st.pool_task)
+    assert np.bincount(task).tolist() == [96, 96]
+    g = np.asarray(st.pool.grid)
+    assert g.shape == (192, 25, 25, 3)
+    kc = g[task == 0]
+    assert (kc[:, 7:, :, 0] == C.WALL).all()  # the 7x7 task, padded with walls
+    opened = ((g[..., 0] == C.DOOR) & (g[..., 2] == C.OPEN)).any((1, 2)).mean()
+    assert opened > 0.1  # doors opened along the walks: mid-task states, not only fresh layouts
+    held_out = filled(sampler, jax.random.PRNGKey(1)).pool
+    assert not np.array_equal(np.asarray(held_out.grid), g)
+
+
+@pytest.mark.parametrize("bad, match", [(dict(tasks=("Nope",)), "unknown maze"), (dict(walkers=0), "walkers"),
+                                        (dict(pool_size=100), "multiple"), (dict(eps=2.0), "eps"),
+                                        (dict(size=10), "size must be >= 25")])
+def test_start_sampler_rejects_bad_config(bad, match):
+    with pytest.raises(ValueError, match=match):
+        dataclasses.replace(StartSampler(TASKS, walkers=8, pool_size=64), **bad)
+
+
+def test_skillnet_rejects_bad_config():
+    with pytest.raises(ValueError, match="SkillNet.skills"):
+        SkillNet(())
+    with pytest.raises(ValueError, match="SkillNet.tau"):
+        SkillNet((0,), tau=0)

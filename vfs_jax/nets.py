@@ -1,0 +1,113 @@
+"""The skill networks' shared body: a value-iteration network over the maze's (x, y, dir) poses.
+
+Why this shape (issue "Learned maze skills and critics"): while a walking skill runs, the grid does
+not change, so the expensive part, reading the grid, is done once per execution. The network reads
+the observation (MiniGrid's full image plus the carried object) and produces, per skill and per pose,
+three probabilities: `achieved` (the skill's goal holds at that pose), `launch` (its final action
+would succeed there) and `passable` (moving forward from that pose is possible). A fixed number of
+value-iteration rounds over the maze's known motion (turn left, turn right, move forward when
+passable) turns them into a value map V[x, y, dir] and the Q of every navigation action:
+
+    V_0 = a + (1 - a) * gamma * l,    V_{i+1} = a + (1 - a) * gamma * max(l, Q_left, Q_right, Q_fwd)(V_i)
+
+What is learned: the cell embeddings, a 3x3 convolution, the per-pose MLP (the three maps) and, for a
+policy, its inverse temperature and the value-iteration discount. What is given: the motion model and
+each skill's number of rounds (its tau; 0 for a skill that acts from where it stands). Everything is
+convolutional, so one network serves every grid (batches pad to the largest grid with walls).
+"""
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from envs.maze import constants as C
+
+N_TYPES, N_STATES = 11, 3
+NAV_ACTIONS = (C.LEFT, C.RIGHT, C.FORWARD)  # the order of the Q / logit axis
+
+
+def agent_pose(image: jax.Array):
+    """(x, y, dir) of the agent in one observation image (uint8[W, H, 3])."""
+    is_agent = image[..., 0] == C.AGENT
+    flat = jnp.argmax(is_agent.reshape(-1))
+    x, y = flat // image.shape[1], flat % image.shape[1]
+    return x.astype(jnp.int32), y.astype(jnp.int32), image[x, y, 2].astype(jnp.int32)
+
+
+def blank_agent(image: jax.Array) -> jax.Array:
+    """The image with the agent's cell read as empty (the image hides what lies under the agent)."""
+    is_agent = (image[..., 0] == C.AGENT)[..., None]
+    return jnp.where(is_agent, jnp.array([C.EMPTY, 0, 0], image.dtype), image)
+
+
+def pad_grid(grid: jax.Array, size: int) -> jax.Array:
+    """Pad the last-but-one two axes of a grid (or image) to size x size with walls (right and bottom)."""
+    w, h = grid.shape[-3], grid.shape[-2]
+    if w > size or h > size:
+        raise ValueError(f"pad_grid: a {w}x{h} grid does not fit in {size}x{size}")
+    wall = jnp.array([C.WALL, C.GREY, 0], grid.dtype)
+    out = jnp.broadcast_to(wall, grid.shape[:-3] + (size, size, 3))
+    return jax.lax.dynamic_update_slice(out, grid, (0,) * (grid.ndim - 3) + (0, 0, 0))
+
+
+def shift_front(x: jax.Array) -> jax.Array:
+    """[..., W, H, 4, F] from [..., W, H, F]: at pose (x, y, d), the value of the cell in front (x + dx_d,
+    y + dy_d). Grids are walled, so the wrap-around of `roll` only touches poses inside walls."""
+    return jnp.stack([jnp.roll(x, (-int(dx), -int(dy)), axis=(-3, -2)) for dx, dy in C.DIR_TO_VEC], axis=-2)
+
+
+def forward_pose(v: jax.Array) -> jax.Array:
+    """[..., W, H, 4]: at pose (x, y, d), v at the pose one step forward, (x + dx_d, y + dy_d, d)."""
+    return jnp.stack([jnp.roll(v[..., d], (-int(dx), -int(dy)), axis=(-2, -1))
+                      for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-1)
+
+
+def value_iteration(a, l, p, gamma, rounds: int):
+    """(V[..., W, H, 4], Q[..., W, H, 4, 3]) after `rounds` rounds (see the module docstring); Q is over
+    (left, right, forward) and is the value of taking that move and then acting optimally."""
+    def nav_q(v):
+        fwd = p * forward_pose(v) + (1 - p) * v  # blocked: stay (a wasted step)
+        return jnp.stack([jnp.roll(v, 1, axis=-1), jnp.roll(v, -1, axis=-1), fwd], axis=-1)
+
+    def body(v, _):
+        best = jnp.maximum(l, nav_q(v).max(-1))
+        return a + (1 - a) * gamma * best, None
+
+    v = a + (1 - a) * gamma * l
+    if rounds:
+        v, _ = jax.lax.scan(jax.checkpoint(body), v, None, length=rounds)
+    return v, nav_q(v)
+
+
+class PoseMaps(nn.Module):
+    """Per-pose logits (achieved, launch, passable) for `n_heads` skill heads, or for one skill given by
+    `skill` (an embedding of the skill id, when `n_cond` > 0). Input: a padded, agent-blanked image."""
+
+    n_heads: int = 1
+    n_cond: int = 0  # > 0: condition on a skill id in [0, n_cond) instead of one head per skill
+    features: int = 16
+    hidden: int = 32
+    depth: int = 1  # hidden layers of the per-pose MLP
+
+    @nn.compact
+    def __call__(self, image, carrying, skill=None):
+        f = self.features
+        t, col, st = (image[..., i].astype(jnp.int32) for i in range(3))
+        e = (nn.Embed(N_TYPES, f, name="type")(t) + nn.Embed(C.NUM_COLORS, f, name="colour")(col)
+             + nn.Embed(N_STATES, f, name="state")(st))
+        h = nn.relu(nn.Conv(f, (3, 3), padding="SAME", name="conv")(e))
+        h = jnp.concatenate([e, h], axis=-1)
+        carry = (nn.Embed(N_TYPES, self.hidden, name="carry_type")(carrying[..., 0].astype(jnp.int32))
+                 + nn.Embed(C.NUM_COLORS, self.hidden, name="carry_colour")(carrying[..., 1].astype(jnp.int32)))
+        here = nn.Dense(self.hidden, name="here")(h)  # first layer, split: the pose's own cell ...
+        front = shift_front(nn.Dense(self.hidden, use_bias=False, name="front")(h))  # ... and the cell it faces
+        z = here[..., None, :] + front + carry[..., None, None, None, :]
+        if self.n_cond:
+            z = z + nn.Embed(self.n_cond, self.hidden, name="skill")(skill)[..., None, None, None, :]
+        z = nn.relu(z)
+        for i in range(self.depth - 1):
+            z = nn.relu(nn.Dense(self.hidden, name=f"mid{i}")(z))
+        # start with nothing achieved or launchable and every cell half passable
+        bias = lambda key, shape, dtype=jnp.float32: jnp.tile(jnp.array([-4.0, -4.0, 0.0], dtype), self.n_heads)
+        out = nn.Dense(3 * self.n_heads, name="out", bias_init=bias)(z)
+        return out.reshape(out.shape[:-1] + (self.n_heads, 3))  # [..., W, H, 4, heads, 3]

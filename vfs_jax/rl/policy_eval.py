@@ -1,0 +1,168 @@
+"""Policy evaluation of every skill: the critics regress on the exact returns of the skills' own policies.
+
+Each skill's policy is deterministic (greedy learned GoTo, oracle Pickup / Drop / Open / Unlock), so one
+execution from s gives its return exactly: gamma ** n for success after n low-level steps, 1 when the
+goal already holds, 0 when the skill fails or cannot run. Monte-Carlo regression on these targets is
+then exact supervision (TD(lambda) would only add bootstrapping bias here). `CriticTrainer` follows the
+PureJaxRL shape: `init(key, starts) -> CriticState`, `chunk(state) -> (state, metrics)`.
+"""
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs.maze import constants as C
+from vfs_jax.nets import agent_pose
+from vfs_jax.repr.critics import LearnedCritics
+from vfs_jax.skills.executor import execute
+from vfs_jax.skills.oracle import analyse, library_arrays
+from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
+from vfs_jax.vfs import skill_obs
+
+
+def skill_returns(states, policy, library, gamma, trace: bool = False):
+    """(returns, steps, success), each [n, k]: every skill executed from every state of a batch (the
+    episode budget reset, so only tau limits a skill). `trace=True` adds the executions' per-step
+    records, each [n, k, tau] (`execute(..., trace=True)`) and `already` [n, k]."""
+    rets, steps, succ, recs, already = [], [], [], [], []
+    mode = "scan" if trace else "while"
+    for i in range(len(library)):  # concrete ids: a mixed policy traces only skill i's branch
+        run = lambda s: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, policy, library, mode, trace)
+        out = jax.vmap(run)(states)
+        res, rec = out if trace else (out, None)
+        g = jnp.where(res.ran, jnp.float32(gamma) ** res.steps.astype(jnp.float32), 1.0)
+        rets.append(jnp.where(res.success, g, 0.0))
+        steps.append(res.steps)
+        succ.append(res.success & res.ran)
+        already.append(res.success & ~res.ran)
+        recs.append(rec)
+    out = jnp.stack(rets, -1), jnp.stack(steps, -1), jnp.stack(succ, -1)
+    if not trace:
+        return out
+    rec = jax.tree.map(lambda *xs: jnp.stack(xs, 1), *recs)
+    return (*out, {**rec, "already": jnp.stack(already, -1)})
+
+
+def model_loss(logit, rec, navigates):
+    """Auxiliary losses on the critics' per-pose logits [n, W, H, 4, k, 3] from the executions' own steps:
+    `achieved` at the start pose (the goal already held) and after every move (class-balanced: a success
+    is one pose in many), `launch` where the skill's final action was taken (and 0 along a walking skill's
+    path, which an optimal walk never passes through), `passable` after every forward move."""
+    n, k, tau = rec["alive"].shape
+    b = jnp.arange(n)[:, None, None]
+    j = jnp.arange(k)[None, :, None]
+    at = lambda pos, d, c: logit[b, pos[..., 0], pos[..., 1], d, j, c]
+    bce = lambda x, y: optax.sigmoid_binary_cross_entropy(x, y.astype(jnp.float32))
+    act = rec["action"]
+    is_nav = (act == C.LEFT) | (act == C.RIGHT) | (act == C.FORWARD)
+    # achieved: at the start pose (step 0's pose), and after each move (a move changes only the pose, so
+    # the start state's map still describes it; a pickup, drop or toggle changes the grid or the hand)
+    alive = (rec["alive"] & is_nav).astype(jnp.float32)
+    e_after = bce(at(rec["pos2"], rec["dir2"], 0), rec["success"])
+    e_start = bce(at(rec["pos"][:, :, :1], rec["dir"][:, :, :1], 0)[..., 0], rec["already"])
+    pos_w = alive * rec["success"]
+    neg_w = alive - pos_w
+    n_pos = pos_w.sum() + rec["already"].sum()
+    ach = ((pos_w * e_after).sum() + (rec["already"] * e_start).sum()) / jnp.maximum(n_pos, 1)
+    ach = ach + ((neg_w * e_after).sum() + ((~rec["already"]) * e_start).sum()) / jnp.maximum(
+        neg_w.sum() + (~rec["already"]).sum(), 1)
+    alive = rec["alive"].astype(jnp.float32)
+    final = alive * ((act == C.PICKUP) | (act == C.DROP) | (act == C.TOGGLE))
+    walked = alive * jnp.asarray(navigates)[None, :, None] * is_nav
+    e_l = bce(at(rec["pos"], rec["dir"], 1), final * rec["success"])
+    lw = final + walked
+    launch = (lw * e_l).sum() / jnp.maximum(lw.sum(), 1)
+    fwd = alive * (act == C.FORWARD)
+    moved = jnp.any(rec["pos2"] != rec["pos"], -1)
+    passable = (fwd * bce(at(rec["pos"], rec["dir"], 2), moved)).sum() / jnp.maximum(fwd.sum(), 1)
+    return ach + launch + passable
+
+
+def exact_labels(states, library):
+    """int32[n, k]: the oracle's three-way label, 2 achieved / 1 runnable / 0 not runnable."""
+    done, can, _ = jax.vmap(lambda s: analyse(s, library))(states)
+    return jnp.where(done, 2, jnp.where(can, 1, 0)).astype(jnp.int32)
+
+
+@dataclass(frozen=True)
+class CriticConfig:
+    batch: int = 32
+    updates_per_chunk: int = 50
+    lr: float = 1e-3
+    max_grad_norm: float = 1.0
+    refresh_every: int = 4
+    aux_coef: float = 0.0  # > 0 adds the model losses on the executions' steps (measured worse early: see docs)
+
+    def __post_init__(self):
+        for name in ("batch", "updates_per_chunk", "refresh_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"CriticConfig.{name} must be a positive int, got {v!r}")
+        if self.lr <= 0:
+            raise ValueError(f"CriticConfig.lr must be > 0, got {self.lr}")
+
+
+@struct.dataclass
+class CriticState:
+    params: dict
+    opt_state: optax.OptState
+    policy_params: object  # the skills' policy params (`Policy.with_params`), () for the oracle
+    starts: Starts
+    key: jax.Array
+    updates: jax.Array
+    nan_step: jax.Array
+
+
+@dataclass(frozen=True)
+class CriticTrainer:
+    cfg: CriticConfig
+    critics: LearnedCritics
+    policy: object  # the skills' `Policy`; its params travel in `CriticState.policy_params`
+    sampler: StartSampler
+
+    def _policy(self, params):
+        bind = getattr(self.policy, "with_params", None)
+        return bind(params) if bind else self.policy
+
+    def _tx(self):
+        return optax.chain(optax.clip_by_global_norm(self.cfg.max_grad_norm), optax.adam(self.cfg.lr))
+
+    def init(self, key, starts: Starts, policy_params=()) -> CriticState:
+        k_net, key = jax.random.split(key)
+        params = self.critics.init(k_net)
+        return CriticState(params, self._tx().init(params), policy_params, starts, key, jnp.int32(0), jnp.int32(-1))
+
+    def loss(self, params, obs, target, rec):
+        v_maps, logit = jax.vmap(lambda o: self.critics.value_maps(params, o, True))(obs)
+        x, y, d = jax.vmap(agent_pose)(obs.image)
+        v = v_maps[jnp.arange(x.shape[0]), x, y, d]
+        err = v - target
+        mse = 0.5 * (err ** 2).mean()
+        aux = model_loss(logit, rec, library_arrays(self.critics.library)["navigates"]) if self.cfg.aux_coef else 0.0
+        return mse + self.cfg.aux_coef * aux, jnp.abs(err).mean(0)
+
+    def update(self, cs: CriticState):
+        c = self.cfg
+        key, k_s = jax.random.split(cs.key)
+        states, _ = self.sampler.sample(cs.starts, k_s, c.batch)
+        out = skill_returns(states, self._policy(cs.policy_params), self.critics.library, self.critics.gamma,
+                            trace=self.cfg.aux_coef > 0)
+        target, rec = out[0], (out[3] if self.cfg.aux_coef > 0 else None)
+        (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(cs.params, skill_obs(states), target, rec)
+        finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+        upd, opt = self._tx().update(grads, cs.opt_state, cs.params)
+        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)
+        starts = jax.lax.cond(cs.updates % c.refresh_every == c.refresh_every - 1, self.sampler.step,
+                              lambda s: s, cs.starts)
+        cs = cs.replace(params=keep(optax.apply_updates(cs.params, upd), cs.params),
+                        opt_state=keep(opt, cs.opt_state), starts=starts, key=key, updates=cs.updates + 1,
+                        nan_step=jnp.where((cs.nan_step < 0) & ~finite, cs.updates, cs.nan_step))
+        return cs, {"loss": loss, "mae": mae}
+
+    def chunk(self, cs: CriticState):
+        cs, ms = jax.lax.scan(lambda s, _: self.update(s), cs, None, length=self.cfg.updates_per_chunk)
+        return cs, {"loss": ms["loss"].mean(), "mae": ms["mae"].mean(0), "nan_step": cs.nan_step,
+                    "updates": cs.updates}
