@@ -6,7 +6,9 @@ Each transition computes Z(s) with the oracle critics, picks a skill with the sc
 executes it to completion (up to tau = 50 low-level steps) with the oracle policy; finished episodes
 restart from a fixed pool of layouts. Measured for the executor's `while_loop` and masked-`scan` modes,
 and for the fast oracle (`--oracle fast`: one bit-packed forward BFS per Z(s), one reverse BFS per
-execution) beside the first one (`--oracle reference`: a min-plus reverse BFS per skill).
+execution) beside the first one (`--oracle reference`: a min-plus reverse BFS per skill), and for the
+learned skills (`--oracles learned`: learned critics for Z(s), learned GoTo policies; `--skills DIR` loads a
+train_skills run, otherwise fresh params of the same cost).
 """
 
 import argparse
@@ -22,20 +24,42 @@ from vfs_jax.skills import OraclePolicy, default_library, execute, oracle, refer
 from vfs_jax.skills.scripted import scripted_choice
 
 ORACLES = {"fast": (oracle.exact_values, OraclePolicy),
-           "reference": (reference.exact_values, reference.ReferencePolicy)}
+           "reference": (reference.exact_values, reference.ReferencePolicy),
+           "learned": None}  # learned critics for Z(s) and learned GoTo policies (`_learned`)
 
 
-def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast") -> dict:
+def _learned(lib, skills_dir=None):
+    """(values(s, lib), policy, lo, hi) of the learned skills: trained params from a train_skills folder,
+    or fresh ones (the cost does not depend on the values of the params)."""
+    from vfs_jax.repr.critics import LearnedCritics
+    from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
+    from vfs_jax.vfs import skill_obs
+
+    if skills_dir:
+        from experiments.train_skills import load_skills
+
+        policy, critics, cp = load_skills(skills_dir)
+    else:
+        critics, net = LearnedCritics(lib), SkillNet(goto_ids(lib))
+        cp, policy = critics.init(jax.random.PRNGKey(0)), LearnedPolicy(lib, net, net.init(jax.random.PRNGKey(1)))
+    return (lambda s, _: critics(cp, skill_obs(s))), policy, *critics.thresholds
+
+
+def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast",
+          skills_dir=None) -> dict:
     env = M.make(name)
     lib = default_library()
-    exact_values, policy_cls = ORACLES[which]
-    policy = policy_cls(lib)
+    if which == "learned":
+        exact_values, policy, lo, hi = _learned(lib, skills_dir)
+    else:
+        exact_values, policy_cls = ORACLES[which]
+        policy, lo, hi = policy_cls(lib), 0.0, 1.0
     pool = env.reset_batch(jax.random.PRNGKey(0), 256)
     states = env.reset_batch(jax.random.PRNGKey(1), batch)
 
     def one(s, k):
         z = exact_values(s, lib)
-        r = execute(env, s, scripted_choice(z, lib), policy, lib, mode)
+        r = execute(env, s, scripted_choice(z, lib, lo, hi), policy, lib, mode)
         fresh = jax.tree.map(lambda p: p[jax.random.randint(k, (), 0, 256)], pool)
         nxt = jax.tree.map(lambda a, b: jnp.where(r.done, a, b), fresh, r.state)
         return nxt, r.steps
@@ -70,6 +94,8 @@ def main(argv=None):
     p.add_argument("--oracles", default="fast", help="comma list of " + ", ".join(ORACLES))
     p.add_argument("--target", type=int, default=20000, help="transitions per timed call")
     p.add_argument("--json", default=None)
+    p.add_argument("--skills", default=None, help="train_skills --out folder for --oracles learned (default: "
+                                                   "fresh params, same cost)")
     a = p.parse_args(argv)
     rows = []
     info = runinfo.meta()
@@ -83,7 +109,7 @@ def main(argv=None):
         for b in (int(x) for x in a.batches.split(",")):
             for mode in a.modes.split(","):
                 for which in a.oracles.split(","):
-                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which)
+                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills)
                     rows.append(r)
                     print(f"| {name} | {b} | {mode} | {which} | {r['transitions_per_s']:,.0f} "
                           f"| {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)

@@ -5,10 +5,12 @@
 # PART maze (issues 2, 3): bench_maze_gpu.json, bench_skills_gpu.json, gpu_maze.log
 # PART learn (issues 11, 13): bench_skills_gpu.json, bench_ddqn_gpu.json, train_maze full on MultiRoom-N4-S5
 #   (build the wheels with `../shared/device/wheels.sh tqdm==<version>`: train_maze needs tqdm)
+# PART skills (issue 12): bench_skills_learned_gpu.json (oracle vs learned skills), train_skills --preset full
+#   (results under $OUT/skills_full; checkpoints stay on the machine)
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -31,4 +33,10 @@ case $part in
     step "${SKILLS_S:-120}" experiments.bench_skills --batches 1024,16384 --modes while,scan --json "$out/bench_skills_gpu.json"
     step "${DDQN_S:-120}" experiments.bench_ddqn --preset full --task MultiRoom-N6 --json "$out/bench_ddqn_gpu.json"
     step "${TRAIN_S:-320}" experiments.train_maze --preset full --tasks MultiRoom-N4-S5 --out "$out/train_maze_full" ;;
+  skills)
+    step "${BENCH_S:-150}" experiments.bench_skills --oracles fast,learned --batches 1,1024,16384 --modes while \
+      --target 40000 --json "$out/bench_skills_learned_gpu.json"
+    step "${TRAIN_S:-420}" experiments.train_skills --preset full --out /tmp/skills_full --results "$out/skills_full"
+    cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
+    cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null ;;
 esac

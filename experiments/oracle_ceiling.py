@@ -20,12 +20,17 @@ from envs.maze.bfs import optimal_steps
 from experiments import runinfo
 from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute
 from vfs_jax.skills.scripted import scripted_choice
+from vfs_jax.vfs import skill_obs
 
 
-def run_task(name: str, episodes: int, seed: int = 0, library=None) -> dict:
+def run_task(name: str, episodes: int, seed: int = 0, library=None, policy=None, critics=None) -> dict:
+    """`policy` (default the oracle's) executes the skills; `critics` = (embed, params) replaces the exact
+    values the script reads (its thresholds become the critics' three-way thresholds)."""
     env = M.make(name)
     library = library or default_library()
-    policy = OraclePolicy(library)
+    policy = policy or OraclePolicy(library)
+    lo, hi = critics[0].thresholds if critics else (0.0, 1.0)
+    values = (lambda s: critics[0](critics[1], skill_obs(s))) if critics else (lambda s: exact_values(s, library))
 
     def episode(key):
         s0 = env.reset(key)
@@ -37,8 +42,8 @@ def run_task(name: str, episodes: int, seed: int = 0, library=None) -> dict:
 
         def body(c):
             s, _, steps, options, success = c
-            z = exact_values(s, library)
-            k = scripted_choice(z, library)
+            z = values(s)
+            k = scripted_choice(z, library, lo, hi)
             r = execute(env, s, k, policy, library)
             return r.state, r.done, steps + r.steps, options + 1, r.terminated & (r.reward > 0)
 
@@ -66,18 +71,29 @@ def main(argv=None):
     p.add_argument("--tasks", default=",".join(M.PAPER_TASKS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
+    p.add_argument("--critics", choices=("oracle", "learned"), default="oracle")
+    p.add_argument("--policies", choices=("oracle", "learned"), default="oracle")
+    p.add_argument("--skills", default="runs/skills/cpu", help="train_skills --out folder (learned critics/policies)")
     a = p.parse_args(argv)
     if a.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
+    policy = critics = None
+    if "learned" in (a.critics, a.policies):
+        from experiments.train_skills import load_skills
+
+        learned, embed, cparams = load_skills(a.skills)
+        policy = learned if a.policies == "learned" else None
+        critics = (embed, cparams) if a.critics == "learned" else None
     rows = []
     print("| task | success | mean steps | mean BFS-optimal steps | SPL | skills/episode | max_steps |")
     print("|---|---|---|---|---|---|---|")
     for name in a.tasks.split(","):
-        r = run_task(name, a.episodes, a.seed)
+        r = run_task(name, a.episodes, a.seed, policy=policy, critics=critics)
         rows.append(r)
         print(f"| {name} | {r['success']:.3f} | {r['mean_steps']:.1f} | {r['mean_optimal_steps']:.1f} | {r['spl']:.3f} "
               f"| {r['mean_skills']:.1f} | {r['max_steps']} |", flush=True)
-    runinfo.write_json(a.json, {**runinfo.meta(), "rows": rows})
+    runinfo.write_json(a.json, {**runinfo.meta(), "critics": a.critics, "policies": a.policies,
+                                "skills": a.skills if "learned" in (a.critics, a.policies) else None, "rows": rows})
     return rows
 
 

@@ -79,8 +79,11 @@ def evaluate(p, policy, critics, cparams, key) -> dict:
 
 
 def figures(results, metrics, ghist, chist, preset):
-    import matplotlib
-
+    try:
+        import matplotlib
+    except ImportError:  # e.g. a device image without it: the metrics JSON is already written
+        print("matplotlib not installed: no figures", flush=True)
+        return
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -115,6 +115,31 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params):
     return ct, state, hist
 
 
+def save_skills(out: pathlib.Path, goto_params, critic_params) -> None:
+    """The trained networks alone (`<out>/skills`), what other entry points load with `load_skills`."""
+    import orbax.checkpoint as ocp
+
+    path = (pathlib.Path(out) / "skills").resolve()
+    with ocp.StandardCheckpointer() as ck:
+        ck.save(path, {"goto": goto_params, "critics": critic_params}, force=True)
+
+
+def load_skills(out, shared: bool = True):
+    """(LearnedPolicy with its params, LearnedCritics, critic params) from a train_skills `--out` folder."""
+    import orbax.checkpoint as ocp
+
+    path = (pathlib.Path(out) / "skills").resolve()
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `python -m experiments.train_skills --out {out}` first")
+    lib = default_library()
+    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib)
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, {"goto": net.init(jax.random.PRNGKey(0)),
+                                                              "critics": critics.init(jax.random.PRNGKey(0))})
+    with ocp.StandardCheckpointer() as ck:
+        p = ck.restore(path, abstract)
+    return LearnedPolicy(lib, net, p["goto"]), critics, p["critics"]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
@@ -123,7 +148,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--goto-net", choices=("shared", "per-skill"), default="shared",
                     help="one GoTo network conditioned on the skill, or one network per skill")
-    ap.add_argument("--only", choices=("goto", "all"), default="all", help="goto: stop after the GoTo phase")
+    ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
+                    help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
+                         "without the held-out evaluation")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     p = dataclasses.replace(p, shared=a.goto_net == "shared")
@@ -144,10 +171,14 @@ def main(argv=None):
                                   gs.params)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
+    if a.only == "export":
+        save_skills(out, gs.params, cs.params)
+        return chist
     from experiments.skill_metrics import evaluate, figures
 
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed))
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
+    save_skills(out, gs.params, cs.params)
     meta.update(wall_s=time.perf_counter() - t0, goto_s=t_goto, critics_s=t_critics, eval_s=t_eval)
     results.mkdir(parents=True, exist_ok=True)
     write_json(results / "metrics.json", {**meta, **metrics, "goto_curve": ghist, "critic_curve": chist})

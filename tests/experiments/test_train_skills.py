@@ -8,15 +8,24 @@ import jax
 import numpy as np
 import pytest
 
+import envs.maze as M
 from experiments import train_skills as T
 from vfs_jax.run import CorruptCheckpoint
+from vfs_jax.vfs import skill_obs
 
 pytestmark = pytest.mark.xdist_group("train_skills")  # one worker: the compiles are shared
 SMOKE = T.PRESETS["smoke"]
 
 
-def test_smoke_end_to_end(tmp_path):
-    T.main(["--preset", "smoke", "--out", str(tmp_path)])
+@pytest.fixture(scope="module")
+def smoke_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("skills_smoke")
+    T.main(["--preset", "smoke", "--out", str(out)])
+    return out
+
+
+def test_smoke_end_to_end(smoke_out):
+    tmp_path = smoke_out
     m = json.loads((tmp_path / "results" / "metrics.json").read_text())
     assert m["preset"] == "smoke" and m["reduced"] is True and m["held_out_states"] == SMOKE.held_out
     for name in ("GoTo(box)", "Pickup(box)", "Drop(box)"):
@@ -26,6 +35,18 @@ def test_smoke_end_to_end(tmp_path):
     assert {"goto_s", "critics_s", "eval_s", "wall_s"} <= set(m)
     assert (tmp_path / "results" / "calibration.png").stat().st_size > 0
     assert (tmp_path / "results" / "curves.png").stat().st_size > 0
+
+
+def test_learned_skills_load_and_drive_the_scripted_policy(smoke_out):
+    from experiments.oracle_ceiling import run_task
+
+    policy, critics, cparams = T.load_skills(smoke_out)
+    z = critics(cparams, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0))))
+    assert z.shape == (13,)
+    r = run_task("KeyCorridorGoal-S3R3", 4, policy=policy, critics=(critics, cparams))
+    assert r["episodes"] == 4 and 0.0 <= r["success"] <= 1.0
+    with pytest.raises(FileNotFoundError, match="run `python -m experiments.train_skills"):
+        T.load_skills(smoke_out / "nowhere")
 
 
 def test_resume_equals_uninterrupted_and_refusals(tmp_path):

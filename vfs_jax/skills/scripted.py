@@ -13,12 +13,13 @@ import jax.numpy as jnp
 from vfs_jax.skills.library import Skill, index
 
 
-def scripted_choice(z: jax.Array, library: tuple[Skill, ...]) -> jax.Array:
-    """The skill id the script picks from the value vector `z` (float32[k]) alone."""
+def scripted_choice(z: jax.Array, library: tuple[Skill, ...], lo: float = 0.0, hi: float = 1.0) -> jax.Array:
+    """The skill id the script picks from the value vector `z` (float32[k]) alone. `lo` / `hi` are the
+    three-way thresholds (exact values: 0 and 1; learned critics: `LearnedCritics.thresholds`)."""
     i = lambda name: index(library, name)
-    carrying_key = z[i("Pickup(key)")] >= 1.0  # Pickup(key) has succeeded: the key is in hand
-    can = lambda name: (z[i(name)] > 0) & (z[i(name)] < 1)  # runnable, not already achieved
-    ball_seen = z[i("GoTo(ball)")] > 0  # reachable, or already faced
+    carrying_key = z[i("Pickup(key)")] >= hi  # Pickup(key) has succeeded: the key is in hand
+    can = lambda name: (z[i(name)] > lo) & (z[i(name)] < hi)  # runnable, not already achieved
+    ball_seen = z[i("GoTo(ball)")] > lo  # reachable, or already faced
     rules = [
         (can("Pickup(ball)"), i("Pickup(ball)")),
         (ball_seen & carrying_key & can("Drop(key)"), i("Drop(key)")),
