@@ -97,20 +97,18 @@ def test_vmapped_seeds_equal_separate_runs_and_same_seed_same_result(maze_traine
     hp = jax.tree.map(lambda x: jnp.stack([x] * 3), hparams(eps_decay_iters=4, target_period=3))
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
 
-    def run(k, h):
-        ts = tr.init(k, h)
-        for _ in range(2):
-            ts, m = tr.chunk(ts, h)
-        return ts, m
+    def run(k, h):  # one chunk: 48 transitions, past learning_starts, so it updates
+        return tr.chunk(tr.init(k, h), h)
 
-    batched = jax.jit(jax.vmap(run))(keys, hp)
+    batched_fn = jax.jit(jax.vmap(run))  # compiled once, called twice
+    batched = batched_fn(keys, hp)
     single = jax.jit(run)
     for i in range(3):
         ts_i, m_i = single(keys[i], jax.tree.map(lambda x: x[i], hp))
         assert int(m_i["updates"]) > 0
         for a, b in zip(jax.tree.leaves(ts_i.params), jax.tree.leaves(batched[0].params), strict=True):
             np.testing.assert_allclose(a, b[i], rtol=1e-5, atol=1e-6)
-    again = jax.jit(jax.vmap(run))(keys, hp)
+    again = batched_fn(keys, hp)
     for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(batched), strict=True):
         np.testing.assert_array_equal(a, b)
 

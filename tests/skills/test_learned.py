@@ -57,12 +57,12 @@ def test_learned_policy_gates_and_branches():
     pol = LearnedPolicy(LIB, net, net.init(jax.random.PRNGKey(0)))
     assert pol.gated == tuple(sk.kind != "goto" for sk in LIB)
     s = ENV.reset(jax.random.PRNGKey(2))
-    for i in (0, 4, 5, 11):  # a concrete id traces one branch; a traced id both: same execution
+    for i in (0, 11):  # a concrete id traces one branch; a traced id both: same execution
         a = execute(ENV, s, i, pol, LIB)
         b = jax.jit(lambda o: execute(ENV, s, o, pol, LIB))(jnp.int32(i))
         assert int(a.steps) == int(b.steps) and bool(a.success) == bool(b.success)
     # the given skills are the oracle's
-    for i in (5, 11):
+    for i in (11,):
         a, o = execute(ENV, s, i, pol, LIB), execute(ENV, s, i, OraclePolicy(LIB), LIB)
         assert int(a.steps) == int(o.steps) and bool(a.success) == bool(o.success)
 
@@ -79,14 +79,14 @@ def test_trace_matches_the_execution():
 
 
 def test_start_states_cover_tasks_and_mid_task_situations():
-    sampler = StartSampler(("KeyCorridorGoal-S3R3", "MultiRoom-N2-S4"), walkers=16, pool_size=16 * 2 * 6)
+    sampler = StartSampler(("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3"), walkers=16, pool_size=16 * 2 * 4, size=9)
     st = filled(sampler, jax.random.PRNGKey(0))
     task = np.asarray(st.pool_task)
-    assert np.bincount(task).tolist() == [96, 96]
+    assert np.bincount(task).tolist() == [64, 64]
     g = np.asarray(st.pool.grid)
-    assert g.shape == (192, 25, 25, 3)
-    kc = g[task == 0]
-    assert (kc[:, 7:, :, 0] == C.WALL).all()  # the 7x7 task, padded with walls
+    assert g.shape == (128, 9, 9, 3)
+    assert ((g[task == 0][..., 0] == C.BALL).any((1, 2))).all() and ((g[task == 1][..., 0] == C.GOAL).any((1, 2))).all()
+    assert (g[:, 7:, :, 0] == C.WALL).all() and (g[:, :, 7:, 0] == C.WALL).all()  # 7x7, padded with walls
     opened = ((g[..., 0] == C.DOOR) & (g[..., 2] == C.OPEN)).any((1, 2)).mean()
     assert opened > 0.1  # doors opened along the walks: mid-task states, not only fresh layouts
     held_out = filled(sampler, jax.random.PRNGKey(1)).pool

@@ -9,6 +9,7 @@ ring pool that `sample` draws from. Padding keeps all tasks in one batch; every 
 is convolutional or pose-local, so the padding changes nothing they compute.
 """
 
+import functools
 from dataclasses import dataclass
 
 import jax
@@ -123,12 +124,18 @@ class StartSampler:
         return jax.tree.map(lambda p: p[idx], st.pool), st.pool_task[idx]
 
 
+@functools.lru_cache(maxsize=None)
+def _compiled(sampler: StartSampler):
+    return jax.jit(sampler.init), jax.jit(sampler.step)
+
+
 def filled(sampler: StartSampler, key, step=None) -> Starts:
     """A pool of states all visited by the walkers (not the initial placeholder): `init`, then
     `fill_steps` jitted walker steps from the host (pass a jitted `sampler.step` to reuse a compile).
     Held-out sets are `filled(dataclasses.replace(sampler, pool_size=n), held_out_key).pool`."""
-    step = step or jax.jit(sampler.step)
-    st = jax.jit(sampler.init)(key)
+    init, own_step = _compiled(sampler)
+    step = step or own_step
+    st = init(key)
     for _ in range(sampler.fill_steps):
         st = step(st)
     return st
