@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint train-maze bench-maze bench-skills bench-manip manip-skills manip-gif clean
+.PHONY: setup test test-slow lint train-skills train-maze bench-maze bench-skills bench-manip manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -27,6 +27,10 @@ test-slow: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check vfs_jax envs experiments tests
+
+# Learned GoTo skills (A2C) and critics of all 13 maze skills: cpu preset on a CPU host, full on a GPU
+train-skills: $(STAMP)
+	$(BIN)/python -m experiments.train_skills $(if $(PRESET),--preset $(PRESET),)
 
 # VFS + DDQN on the maze tasks: the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
 train-maze: $(STAMP)
