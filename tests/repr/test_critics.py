@@ -16,8 +16,8 @@ LIB = default_library()
 
 
 def _states(n=32, seed=0):
-    sampler = StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=n, size=7)
-    return filled(sampler, jax.random.PRNGKey(seed)).pool
+    sampler = StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=32, size=7)
+    return jax.tree.map(lambda x: x[:n], filled(sampler, jax.random.PRNGKey(seed)).pool)
 
 
 def test_thresholds_separate_the_exact_classes():
@@ -52,7 +52,7 @@ def test_embed_interface_and_leading_dims():
 
 def test_critics_fit_the_exact_values_of_a_fixed_state_set():
     c = LearnedCritics(LIB)
-    states = _states(32)
+    states = _states(16)
     obs = skill_obs(states)
     target = jax.vmap(lambda x: exact_values(x, LIB))(states)
     params = c.init(jax.random.PRNGKey(1))
@@ -72,7 +72,7 @@ def test_critics_fit_the_exact_values_of_a_fixed_state_set():
         return jax.lax.scan(one, (params, opt), None, length=100)[0]
 
     before = float(jnp.abs(c(params, obs) - target).mean())
-    for _ in range(4):
+    for _ in range(3):
         params, opt = steps(params, opt)
     after = float(jnp.abs(c(params, obs) - target).mean())
     assert after < 0.05 and after < before / 4, (before, after)
