@@ -62,20 +62,21 @@ def forward_pose(v: jax.Array) -> jax.Array:
                       for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-1)
 
 
-def value_iteration(a, l, p, gamma, rounds: int):
+def value_iteration(a, l, p, gamma, rounds: int, limit=None):
     """(V[..., W, H, 4], Q[..., W, H, 4, 3]) after `rounds` rounds (see the module docstring); Q is over
-    (left, right, forward) and is the value of taking that move and then acting optimally."""
+    (left, right, forward) and is the value of taking that move and then acting optimally. `limit`
+    (an int array broadcasting against V, each <= rounds) stops some maps earlier, e.g. one per skill head."""
     def nav_q(v):
         fwd = p * forward_pose(v) + (1 - p) * v  # blocked: stay (a wasted step)
         return jnp.stack([jnp.roll(v, 1, axis=-1), jnp.roll(v, -1, axis=-1), fwd], axis=-1)
 
-    def body(v, _):
-        best = jnp.maximum(l, nav_q(v).max(-1))
-        return a + (1 - a) * gamma * best, None
+    def body(v, i):
+        new = a + (1 - a) * gamma * jnp.maximum(l, nav_q(v).max(-1))
+        return (new if limit is None else jnp.where(i < limit, new, v)), None
 
     v = a + (1 - a) * gamma * l
     if rounds:
-        v, _ = jax.lax.scan(jax.checkpoint(body), v, None, length=rounds)
+        v, _ = jax.lax.scan(jax.checkpoint(body), v, jnp.arange(rounds))
     return v, nav_q(v)
 
 

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, forward_pose
+from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays
@@ -68,18 +68,8 @@ class LearnedCritics:
         `with_logits`, the per-pose (achieved, launch, passable) logits [W, H, 4, k, 3])."""
         logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
         a, l, p = (jax.nn.sigmoid(jnp.moveaxis(logit[..., i], -1, 0)) for i in range(3))  # [k, W, H, 4]
-        rounds = jnp.asarray(self.rounds)[:, None, None, None]
-        g = self.gamma
-
-        def body(v, i):
-            fwd = p * forward_pose(v) + (1 - p) * v
-            nav = jnp.maximum(jnp.maximum(jnp.roll(v, 1, -1), jnp.roll(v, -1, -1)), fwd)
-            new = a + (1 - a) * g * jnp.maximum(l, nav)
-            return jnp.where(i < rounds, new, v), None
-
-        v = a + (1 - a) * g * l
-        if int(self.rounds.max()):
-            v, _ = jax.lax.scan(jax.checkpoint(body), v, jnp.arange(int(self.rounds.max())))
+        limit = jnp.asarray(self.rounds)[:, None, None, None]
+        v, _ = value_iteration(a, l, p, self.gamma, int(self.rounds.max()), limit)
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
