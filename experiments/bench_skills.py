@@ -36,13 +36,15 @@ def _learned(lib, skills_dir=None):
     from vfs_jax.vfs import skill_obs
 
     if skills_dir:
-        from experiments.train_skills import load_skills
+        from vfs_jax.skills.bundle import load_skills
 
-        policy, critics, cp = load_skills(skills_dir)
+        sk = load_skills(skills_dir)
+        policy, critics, cp, (lo, hi) = sk.policy, sk.critics, sk.critic_params, sk.thresholds
     else:
         critics, net = LearnedCritics(lib), SkillNet(goto_ids(lib))
         cp, policy = critics.init(jax.random.PRNGKey(0)), LearnedPolicy(lib, net, net.init(jax.random.PRNGKey(1)))
-    return (lambda s, _: critics(cp, skill_obs(s))), policy, *critics.thresholds
+        lo, hi = critics.thresholds
+    return (lambda s, _: critics(cp, skill_obs(s))), policy, lo, hi
 
 
 def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast",

@@ -7,10 +7,12 @@
 #   (build the wheels with `../shared/device/wheels.sh tqdm==<version>`: train_maze needs tqdm)
 # PART skills (issue 12): bench_skills_learned_gpu.json (oracle vs learned skills), train_skills --preset full
 #   (results under $OUT/skills_full; checkpoints stay on the machine)
+# PART headline (issues 12, 13): train_skills --preset full, then train_maze --preset full with the learned
+#   critics and policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -39,4 +41,16 @@ case $part in
     step "${TRAIN_S:-420}" experiments.train_skills --preset full --out /tmp/skills_full --results "$out/skills_full"
     cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
     cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null ;;
+  headline)
+    step "${TRAIN_S:-300}" experiments.train_skills --preset full --out /tmp/skills_full --results "$out/skills_full"
+    cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
+    cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null
+    if [ -e /tmp/skills_full/skills ]; then
+      step "${MAZE_S:-180}" experiments.train_maze --preset full --critics learned --policies learned \
+        --skills /tmp/skills_full --tasks MultiRoom-N4-S5 --out /tmp/maze_full --results "$out/maze_full_learned"
+      step "${DDQN_S:-90}" experiments.bench_ddqn --preset full --task MultiRoom-N6 --critics learned \
+        --policies learned --skills /tmp/skills_full --json "$out/bench_ddqn_learned_gpu.json"
+    else
+      echo "no trained skills: train_maze and bench_ddqn with learned skills not run" | tee -a "$log"
+    fi ;;
 esac

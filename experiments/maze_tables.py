@@ -26,6 +26,14 @@ def _header(meta):
             "\n\n")
 
 
+def vfs_label(meta) -> str:
+    """What Z(s) and the skills were: the oracle VFS, or which parts were learned."""
+    c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
+    if (c, p) == ("oracle", "oracle"):
+        return "oracle VFS"
+    return f"{c} critics, {p} policies"
+
+
 def table1_md(meta, rows, paper, cols) -> str:
     ceiling = {}
     for path in CEILINGS:
@@ -34,10 +42,13 @@ def table1_md(meta, rows, paper, cols) -> str:
     p1, pspl = paper["table1_success"], paper["appendix_spl_and_combinations"]
     out = ["# Table 1: success rate (and SPL) of VFS + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
-           "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. The learned-critic row "
-           "(the headline) needs the learned skills (next issue); this row is the oracle VFS: exact critics, "
-           "oracle skill policies.\n\n",
-           "| task | paper VFS | ours, oracle VFS (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | skills/ep | "
+           "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. "
+           + ("This row is the oracle VFS: exact critics, oracle skill policies."
+              if vfs_label(meta) == "oracle VFS" else
+              f"This row: {vfs_label(meta)} (learned: from `{meta.get('skills')}`, trained by "
+              "`experiments.train_skills`; oracle: exact values / BFS policies).") + "\n\n",
+           f"| task | paper VFS | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
+           "skills/ep | "
            "scripted ceiling | n |\n|---|---|---|---|---|---|---|---|---|\n"]
     for task, r in rows.items():
         col = cols[task]

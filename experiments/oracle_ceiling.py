@@ -23,13 +23,15 @@ from vfs_jax.skills.scripted import scripted_choice
 from vfs_jax.vfs import skill_obs
 
 
-def run_task(name: str, episodes: int, seed: int = 0, library=None, policy=None, critics=None) -> dict:
+def run_task(name: str, episodes: int, seed: int = 0, library=None, policy=None, critics=None,
+             thresholds=None) -> dict:
     """`policy` (default the oracle's) executes the skills; `critics` = (embed, params) replaces the exact
-    values the script reads (its thresholds become the critics' three-way thresholds)."""
+    values the script reads, with `thresholds` (lo, hi) as its three-way thresholds (default: the
+    critics' exact-class midpoints)."""
     env = M.make(name)
     library = library or default_library()
     policy = policy or OraclePolicy(library)
-    lo, hi = critics[0].thresholds if critics else (0.0, 1.0)
+    lo, hi = thresholds or (critics[0].thresholds if critics else (0.0, 1.0))
     values = (lambda s: critics[0](critics[1], skill_obs(s))) if critics else (lambda s: exact_values(s, library))
 
     def episode(key):
@@ -77,18 +79,19 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
-    policy = critics = None
+    policy = critics = thresholds = None
     if "learned" in (a.critics, a.policies):
-        from experiments.train_skills import load_skills
+        from vfs_jax.skills.bundle import load_skills
 
-        learned, embed, cparams = load_skills(a.skills)
-        policy = learned if a.policies == "learned" else None
-        critics = (embed, cparams) if a.critics == "learned" else None
+        sk = load_skills(a.skills)
+        policy = sk.policy if a.policies == "learned" else None
+        if a.critics == "learned":
+            critics, thresholds = sk.embed(), sk.thresholds
     rows = []
     print("| task | success | mean steps | mean BFS-optimal steps | SPL | skills/episode | max_steps |")
     print("|---|---|---|---|---|---|---|")
     for name in a.tasks.split(","):
-        r = run_task(name, a.episodes, a.seed, policy=policy, critics=critics)
+        r = run_task(name, a.episodes, a.seed, policy=policy, critics=critics, thresholds=thresholds)
         rows.append(r)
         print(f"| {name} | {r['success']:.3f} | {r['mean_steps']:.1f} | {r['mean_optimal_steps']:.1f} | {r['spl']:.3f} "
               f"| {r['mean_skills']:.1f} | {r['max_steps']} |", flush=True)

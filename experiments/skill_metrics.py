@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vfs_jax.repr.critics import classify
+from vfs_jax.repr.critics import classify, fit_thresholds, thresholds
 from vfs_jax.rl.policy_eval import exact_labels, skill_returns
 from vfs_jax.skills import OraclePolicy, default_library
 from vfs_jax.skills.executor import present
@@ -33,23 +33,52 @@ def _measure(policy, critics, cparams, states):
             "v_hat": v_hat, "exact": exact, "labels": labels, "present": pres}
 
 
-def evaluate(p, policy, critics, cparams, key) -> dict:
+def _batched(fn, states, n: int) -> dict:
+    """`fn` over the first `n` states in batches of BATCH (one compiled shape), concatenated on the host."""
+    parts = []
+    for i in range(0, n, BATCH):
+        idx = np.arange(i, min(i + BATCH, n))
+        idx = np.concatenate([idx, np.full(BATCH - len(idx), idx[-1])])
+        out = jax.device_get(fn(jax.tree.map(lambda x: x[idx], states)))
+        parts.append({k: v[: min(BATCH, n - i)] for k, v in out.items()})
+    return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+
+
+def _bind(policy):
+    return lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
+
+
+def training_thresholds(policy, critics, cparams, states, n: int = 2000):
+    """Per-skill (lo, hi) fitted on training states: the critics' values against the three-way labels
+    of the returns of the skills' own policies (the data the critics learn from, not the oracle)."""
+    n = min(n, int(jax.tree.leaves(states)[0].shape[0]))
+    lib, g = critics.library, critics.gamma
+
+    def fn(pp, cp, s):
+        ret, _, _ = skill_returns(s, _bind(policy)(pp), lib, g)
+        return {"v": critics(cp, skill_obs(s)), "ret": ret}
+
+    f = jax.jit(fn)
+    r = _batched(lambda s: f(getattr(policy, "params", ()), cparams, s), states, n)
+    exact = thresholds(g, int(max(s.tau for s in lib)))
+    labels = np.asarray(classify(jnp.asarray(r["ret"]), *exact))
+    return fit_thresholds(r["v"], labels, exact)
+
+
+def evaluate(p, policy, critics, cparams, key, lo=None, hi=None) -> dict:
+    """Held-out measurements (module docstring); the three-way reading uses (lo, hi), by default the
+    critics' exact-class midpoints."""
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.held_out * len(p.tasks), size=getattr(p, "size", 25))
     st = filled(sampler, key)
     states, task = st.pool, np.asarray(st.pool_task)
     n = task.shape[0]
-    bind = lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
-    measure = jax.jit(lambda pp, cp, s: _measure(bind(pp), critics, cp, s))
-    fn = lambda s: measure(getattr(policy, "params", ()), cparams, s)
-    parts = []
-    for i in range(0, n, BATCH):
-        idx = np.arange(i, min(i + BATCH, n))
-        idx = np.concatenate([idx, np.full(BATCH - len(idx), idx[-1])])  # one compiled shape
-        out = jax.device_get(fn(jax.tree.map(lambda x: x[idx], states)))
-        parts.append({k: v[: min(BATCH, n - i)] for k, v in out.items()})
-    r = {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
-    lo, hi = critics.thresholds
+    measure = jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
+    r = _batched(lambda s: measure(getattr(policy, "params", ()), cparams, s), states, n)
+    fitted = lo is not None
+    if not fitted:
+        lo, hi = critics.thresholds
+    lo, hi = (np.broadcast_to(np.asarray(t, np.float32), (len(lib),)) for t in (lo, hi))
     cls = np.asarray(classify(jnp.asarray(r["v_hat"]), lo, hi))
     skills = {}
     for j, sk in enumerate(lib):
@@ -67,15 +96,20 @@ def evaluate(p, policy, critics, cparams, key) -> dict:
             critic_mae_return=float(np.abs(r["v_hat"][:, j] - r["ret"][:, j]).mean()),
             critic_mae_exact=float(np.abs(r["v_hat"][:, j] - r["exact"][:, j]).mean()),
             critic_accuracy=float((cls[:, j] == r["labels"][:, j]).mean()),
+            critic_confusion=np.bincount(3 * r["labels"][:, j] + cls[:, j], minlength=9).reshape(3, 3).tolist(),
+            thresholds=[float(lo[j]), float(hi[j])],
             per_task_success={t: [float(r["succ"][task == i, j].mean()), float(r["osucc"][task == i, j].mean())]
                               for i, t in enumerate(p.tasks)},
         )
         skills[sk.name] = row
     rng = np.random.default_rng(0)
-    sub = rng.choice(n, size=min(n, 3000), replace=False)
-    return {"held_out_states": int(n), "per_task": p.held_out, "tasks": list(p.tasks), "thresholds": [lo, hi],
+    sub = rng.choice(n, size=min(n, 600), replace=False)
+    return {"held_out_states": int(n), "per_task": p.held_out, "tasks": list(p.tasks),
+            "thresholds": {"lo": lo.tolist(), "hi": hi.tolist(),
+                           "fitted_on": "training states" if fitted else "exact-class midpoints"},
             "gamma": critics.gamma, "skills": skills,
-            "calibration": {"v_hat": r["v_hat"][sub].tolist(), "ret": r["ret"][sub].tolist()}}
+            "calibration": {"v_hat": np.round(r["v_hat"][sub], 4).tolist(), "ret": np.round(r["ret"][sub], 4).tolist()},
+            "confusion_rows": "exact label (0 not runnable, 1 runnable, 2 achieved) x critic's reading"}
 
 
 def figures(results, metrics, ghist, chist, preset):

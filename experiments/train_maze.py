@@ -1,7 +1,7 @@
 """VFS + Double DQN on the maze tasks (paper §5, Tables 1 and 2): train, evaluate, write the tables.
 
-    python -m experiments.train_maze [--preset smoke|cpu|full] [--tasks ...] [--critics oracle]
-                                     [--policies oracle] [--out DIR] [--seeds N]
+    python -m experiments.train_maze [--preset smoke|cpu|full] [--tasks ...] [--critics learned|oracle]
+                                     [--policies learned|oracle] [--skills DIR] [--out DIR] [--seeds N]
 
 For each task, the seeds (x the preset's hyper-parameter sweep) train in one vmapped, compiled run
 (`vfs_jax.rl.ddqn`), chunk by chunk with a progress bar and an orbax checkpoint after every chunk
@@ -10,7 +10,9 @@ reported on 20 held-out layouts x the seeds (App. A.1). Zero-shot transfer (Tabl
 policies trained on the source task (KeyCorridorGoal-S6R3) on the target tasks with no updates.
 Writes `<results>/table1.{json,md}`, `table2.{json,md}`, `sweep.json` and a learning-curve PNG per
 task once every task is done (`<results>/partial/` after each task until then); `smoke` writes under
-runs/, never over results/.
+runs/, never over results/. Learned critics or policies come from a `train_skills` folder (`--skills`,
+default runs/skills/<preset>; trained there first when missing), and their tables go to
+`<results>/learned/` (both learned) or `<results>/critics-<c>_policies-<p>/`, beside the oracle rows.
 """
 
 import argparse
@@ -42,8 +44,8 @@ TABLE1 = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S
 PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6": "MR6", "MultiRoom-N10-S4": "MR10",
              "KeyCorridor-S3R3": "KC3", "KeyCorridor-S6R3": "KC7", "KeyCorridorGoal-S3R3": "KC3",
              "KeyCorridorGoal-S6R3": "KC7"}
-CRITICS = ("oracle",)  # learned critics and policies arrive with the learned-skills issue
-POLICIES = ("oracle",)
+CRITICS = ("learned", "oracle")
+POLICIES = ("learned", "oracle")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,20 +104,52 @@ def _layouts(env, key, n):
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(task: str, cfg: DDQNConfig):
+def _skills(skills_dir: str):
+    from vfs_jax.skills.bundle import load_skills
+
+    return load_skills(skills_dir)
+
+
+def skills_fingerprint(skills_dir: str) -> str:
+    """A short hash of a learned library's params and thresholds (part of a run's config, so a DDQN
+    checkpoint is never resumed over other skills)."""
+    import hashlib
+
+    sk = _skills(skills_dir)
+    leaves = jax.tree.leaves((sk.policy.params, sk.critic_params, sk.lo, sk.hi))
+    return hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()[:12]
+
+
+def combo(critics: str, policies: str) -> str:
+    """The sub-folder of a (critics, policies) choice: '' for the oracle VFS."""
+    if (critics, policies) == ("oracle", "oracle"):
+        return ""
+    return "learned" if (critics, policies) == ("learned", "learned") else f"critics-{critics}_policies-{policies}"
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = ""):
     """The trainer of a task and its jitted, vmapped init / chunk (built once per process)."""
     lib = default_library()
-    trainer = Trainer(cfg, M.make(task), OracleCritics(lib), OraclePolicy(lib), lib)
+    embed, eparams, policy = OracleCritics(lib), (), OraclePolicy(lib)
+    if "learned" in (critics, policies):
+        sk = _skills(skills_dir)
+        if critics == "learned":
+            embed, eparams = sk.embed()
+        if policies == "learned":
+            policy = sk.policy
+    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams)
     return trainer, jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.chunk)), {}
 
 
 class TaskRun:
     """One task's vmapped training (all configs x seeds) and its evaluations."""
 
-    def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None):
+    def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None,
+                 critics: str = "oracle", policies: str = "oracle", skills_dir: str = ""):
         self.p, self.task = preset, task
         self.env = M.make(task)
-        self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn)
+        self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir)
         hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
         self.mesh = shard.mesh(devices)
         self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
@@ -125,7 +159,9 @@ class TaskRun:
         self.key = jax.random.fold_in(jax.random.PRNGKey(base_seed), TABLE1.index(task) if task in TABLE1 else 99)
         config = {"preset": preset.name, "task": task, "ddqn": dataclasses.asdict(preset.ddqn),
                   "sweep": list(preset.sweep), "seeds": preset.seeds, "chunks": preset.chunks, "base_seed": base_seed,
-                  "critics": "oracle", "policies": "oracle"}
+                  "critics": critics, "policies": policies}
+        if "learned" in (critics, policies):
+            config["skills"] = skills_fingerprint(skills_dir)
         self.run = Run(out / task, config)
 
     def _eval_fn(self, env):
@@ -205,6 +241,9 @@ def main(argv=None):
     ap.add_argument("--tasks", default=None, help="comma list (default: the preset's); valid: " + ", ".join(TABLE1))
     ap.add_argument("--critics", choices=CRITICS, default="oracle")
     ap.add_argument("--policies", choices=POLICIES, default="oracle")
+    ap.add_argument("--skills", default=None,
+                    help="train_skills folder of the learned critics / policies (default runs/skills/<preset>; "
+                         "trained there when missing)")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
     ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
@@ -219,24 +258,35 @@ def main(argv=None):
         if a.seeds < 1:
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
-    out = pathlib.Path(a.out or f"runs/maze/{preset.name}")
+    sub = combo(a.critics, a.policies)
+    out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
         results = pathlib.Path(a.out) / "results"
-    if a.results:
-        results = pathlib.Path(a.results)
+    results = pathlib.Path(a.results) if a.results else results / sub
+    skills_dir = ""
+    if sub:
+        skills_dir = str(pathlib.Path(a.skills or f"runs/skills/{preset.name}"))
+        if not (pathlib.Path(skills_dir) / "skills").exists():
+            from experiments import train_skills
+
+            print(f"no learned skills in {skills_dir}: training them (train_skills --preset {preset.name})",
+                  file=sys.stderr)
+            train_skills.main(["--preset", preset.name, "--out", skills_dir, "--only", "export"])
     t_start = time.perf_counter()
     args = argv if argv is not None else sys.argv[1:]
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
-            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies}
+            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
+            "skills": skills_dir or None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
           file=sys.stderr)
 
     table1, table2, sweep_log, curves, trained = {}, {}, {}, {}, {}
     for task in tasks:
-        tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices).train()
+        tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
+                     skills_dir=skills_dir).train()
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}

@@ -24,6 +24,7 @@ from vfs_jax.rl.actor_critic import A2C, A2CConfig
 from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
 from vfs_jax.run import Run, write_json
 from vfs_jax.skills import default_library
+from vfs_jax.skills.bundle import load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
 from vfs_jax.skills.starts import TASKS, StartSampler, filled
 
@@ -103,9 +104,12 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None)
 def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    ct = CriticTrainer(p.critic, LearnedCritics(lib), policy, sampler)
+    critics = LearnedCritics(lib)
+    ct = CriticTrainer(p.critic, critics, policy, sampler)
+    net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
+           "shared_passable": critics.shared_passable}
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
-                                "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks})
+                                "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
     k_pool, k_init = jax.random.split(key)
     init = lambda: init_fn(k_init, filled(sampler, k_pool, step), policy_params)
@@ -113,31 +117,6 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params):
     state, hist = _loop(run, init, chunk_fn, p.critic_chunks, f"critics ({p.name})", rec)
     run.close()
     return ct, state, hist
-
-
-def save_skills(out: pathlib.Path, goto_params, critic_params) -> None:
-    """The trained networks alone (`<out>/skills`), what other entry points load with `load_skills`."""
-    import orbax.checkpoint as ocp
-
-    path = (pathlib.Path(out) / "skills").resolve()
-    with ocp.StandardCheckpointer() as ck:
-        ck.save(path, {"goto": goto_params, "critics": critic_params}, force=True)
-
-
-def load_skills(out, shared: bool = True):
-    """(LearnedPolicy with its params, LearnedCritics, critic params) from a train_skills `--out` folder."""
-    import orbax.checkpoint as ocp
-
-    path = (pathlib.Path(out) / "skills").resolve()
-    if not path.exists():
-        raise FileNotFoundError(f"{path} not found: run `python -m experiments.train_skills --out {out}` first")
-    lib = default_library()
-    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib)
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, {"goto": net.init(jax.random.PRNGKey(0)),
-                                                              "critics": critics.init(jax.random.PRNGKey(0))})
-    with ocp.StandardCheckpointer() as ck:
-        p = ck.restore(path, abstract)
-    return LearnedPolicy(lib, net, p["goto"]), critics, p["critics"]
 
 
 def main(argv=None):
@@ -171,15 +150,20 @@ def main(argv=None):
                                   gs.params)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
-    if a.only == "export":
-        save_skills(out, gs.params, cs.params)
-        return chist
-    from experiments.skill_metrics import evaluate, figures
+    from experiments.skill_metrics import evaluate, figures, training_thresholds
 
-    metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed))
+    lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool)
+    if a.only == "export":
+        save_skills(out, gs.params, cs.params, lo, hi)
+        return chist
+    metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
+                       lo, hi)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params)
-    meta.update(wall_s=time.perf_counter() - t0, goto_s=t_goto, critics_s=t_critics, eval_s=t_eval)
+    save_skills(out, gs.params, cs.params, lo, hi)
+    # training times from the histories: a resumed phase reports the time it took when it ran
+    meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
+                critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,
+                invocation_critics_s=t_critics)
     results.mkdir(parents=True, exist_ok=True)
     write_json(results / "metrics.json", {**meta, **metrics, "goto_curve": ghist, "critic_curve": chist})
     figures(results, metrics, ghist, chist, p.name)

@@ -62,21 +62,48 @@ def forward_pose(v: jax.Array) -> jax.Array:
                       for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-1)
 
 
-def value_iteration(a, l, p, gamma, rounds: int, limit=None):
+def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None = None, blocked: str = "stay",
+                    combine: str = "soft"):
     """(V[..., W, H, 4], Q[..., W, H, 4, 3]) after `rounds` rounds (see the module docstring); Q is over
     (left, right, forward) and is the value of taking that move and then acting optimally. `limit`
-    (an int array broadcasting against V, each <= rounds) stops some maps earlier, e.g. one per skill head."""
+    (an int array broadcasting against V, each <= rounds) stops some maps earlier, e.g. one per skill head.
+    `tol` (inference only: a `while_loop` has no reverse-mode gradient) stops as soon as no value moved by
+    more than `tol` in a round: the later rounds could then change V by at most about tol / (1 - gamma)
+    in total, and on small grids most of the tau rounds are skipped.
+    `blocked` is what a forward move that fails is worth: "stay" (the pose's own value: a wasted step)
+    or "zero". With exact (0 / 1) maps both give the same V, since bumping into a wall is never optimal;
+    with soft maps "stay" lets a small passable probability be retried until it succeeds, so a leak of
+    p through a wall is worth about gamma * p / (1 - gamma * (1 - p)) (0.5 for p = 0.01, gamma = 0.99),
+    which a critic cannot afford and "zero" avoids.
+    `combine` joins "achieved" with the rest: "soft" is a + (1 - a) * gamma * max(...) (the module
+    docstring), "max" is max(a, gamma * max(...)). Equal on exact maps; with soft maps "soft" sums the
+    small achieved probabilities along a path (tau poses of a = 0.004 are worth ~0.2), "max" keeps the
+    largest one."""
+    if blocked not in ("stay", "zero"):
+        raise ValueError(f"value_iteration: blocked must be 'stay' or 'zero', got {blocked!r}")
+    if combine not in ("soft", "max"):
+        raise ValueError(f"value_iteration: combine must be 'soft' or 'max', got {combine!r}")
+    join = (lambda x: a + (1 - a) * gamma * x) if combine == "soft" else (lambda x: jnp.maximum(a, gamma * x))
+
     def nav_q(v):
-        fwd = p * forward_pose(v) + (1 - p) * v  # blocked: stay (a wasted step)
+        fwd = p * forward_pose(v) + ((1 - p) * v if blocked == "stay" else 0.0)
         return jnp.stack([jnp.roll(v, 1, axis=-1), jnp.roll(v, -1, axis=-1), fwd], axis=-1)
 
     def body(v, i):
-        new = a + (1 - a) * gamma * jnp.maximum(l, nav_q(v).max(-1))
+        new = join(jnp.maximum(l, nav_q(v).max(-1)))
         return (new if limit is None else jnp.where(i < limit, new, v)), None
 
-    v = a + (1 - a) * gamma * l
-    if rounds:
+    v = join(l)
+    if rounds and tol is None:
         v, _ = jax.lax.scan(jax.checkpoint(body), v, jnp.arange(rounds))
+    elif rounds:
+        def step(c):
+            v, i, _ = c
+            new, _ = body(v, i)
+            return new, i + 1, jnp.max(jnp.abs(new - v))
+
+        v, _, _ = jax.lax.while_loop(lambda c: (c[1] < rounds) & (c[2] > tol), step,
+                                     (v, jnp.int32(0), jnp.float32(jnp.inf)))
     return v, nav_q(v)
 
 
@@ -89,6 +116,7 @@ class PoseMaps(nn.Module):
     features: int = 16
     hidden: int = 32
     depth: int = 1  # hidden layers of the per-pose MLP
+    shared_passable: bool = False  # one passable map for every head (motion does not depend on the skill)
 
     @nn.compact
     def __call__(self, image, carrying, skill=None):
@@ -109,6 +137,14 @@ class PoseMaps(nn.Module):
         for i in range(self.depth - 1):
             z = nn.relu(nn.Dense(self.hidden, name=f"mid{i}")(z))
         # start with nothing achieved or launchable and every cell half passable
-        bias = lambda key, shape, dtype=jnp.float32: jnp.tile(jnp.array([-4.0, -4.0, 0.0], dtype), self.n_heads)
-        out = nn.Dense(3 * self.n_heads, name="out", bias_init=bias)(z)
-        return out.reshape(out.shape[:-1] + (self.n_heads, 3))  # [..., W, H, 4, heads, 3]
+        k = self.n_heads
+        if self.shared_passable:
+            bias = lambda key, shape, dtype=jnp.float32: jnp.concatenate([jnp.full(2 * k, -4.0, dtype),
+                                                                           jnp.zeros(1, dtype)])
+            out = nn.Dense(2 * k + 1, name="out", bias_init=bias)(z)
+            al = out[..., : 2 * k].reshape(out.shape[:-1] + (k, 2))
+            pas = jnp.broadcast_to(out[..., 2 * k:, None], al.shape[:-1] + (1,))
+            return jnp.concatenate([al, pas], axis=-1)  # [..., W, H, 4, heads, 3]
+        bias = lambda key, shape, dtype=jnp.float32: jnp.tile(jnp.array([-4.0, -4.0, 0.0], dtype), k)
+        out = nn.Dense(3 * k, name="out", bias_init=bias)(z)
+        return out.reshape(out.shape[:-1] + (k, 3))  # [..., W, H, 4, heads, 3]

@@ -40,10 +40,12 @@ def test_smoke_end_to_end(smoke_out):
 def test_learned_skills_load_and_drive_the_scripted_policy(smoke_out):
     from experiments.oracle_ceiling import run_task
 
-    policy, critics, cparams = T.load_skills(smoke_out)
-    z = critics(cparams, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0))))
+    sk = T.load_skills(smoke_out)
+    z = sk.critics(sk.critic_params, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0))))
     assert z.shape == (13,)
-    r = run_task("KeyCorridorGoal-S3R3", 4, policy=policy, critics=(critics, cparams))
+    lo, hi = sk.thresholds
+    assert lo.shape == hi.shape == (13,) and np.all((0 <= lo) & (lo < hi) & (hi <= 1.0 + 1e-6))
+    r = run_task("KeyCorridorGoal-S3R3", 4, policy=sk.policy, critics=sk.embed(), thresholds=sk.thresholds)
     assert r["episodes"] == 4 and 0.0 <= r["success"] <= 1.0
     with pytest.raises(FileNotFoundError, match="run `python -m experiments.train_skills"):
         T.load_skills(smoke_out / "nowhere")
@@ -77,3 +79,22 @@ def test_bad_arguments_fail_with_a_message(argv, capsys):
     with pytest.raises(SystemExit):
         T.main(argv)
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
+    """`train_maze --critics learned --policies learned`: the DDQN over the learned critics, executing the
+    learned GoTo skills; tables under results/learned with the rows labelled, never over the oracle's."""
+    from experiments import train_maze as TM
+
+    args = ["--preset", "smoke", "--critics", "learned", "--policies", "learned", "--skills", str(smoke_out),
+            "--out", str(tmp_path)]
+    table1, _ = TM.main(args)
+    res = tmp_path / "results" / "learned"
+    t1 = json.loads((res / "table1.json").read_text())
+    assert t1["critics"] == t1["policies"] == "learned" and t1["skills"] == str(smoke_out)
+    row = t1["rows"][TM.PRESETS["smoke"].tasks[0]]["eps_0.05"]
+    assert 0.0 <= row["success"] <= 1.0 and row["n"] > 0
+    assert "learned critics, learned policies" in (res / "table1.md").read_text()
+    cfg = json.loads((tmp_path / "learned" / TM.PRESETS["smoke"].tasks[0] / "config.json").read_text())
+    assert cfg["critics"] == "learned" and len(cfg["skills"]) == 12  # the skills' fingerprint
+    assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere

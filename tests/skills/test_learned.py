@@ -38,6 +38,27 @@ def test_value_iteration_on_exact_maps_is_the_oracle(seed):
         st = ENV.step(st, NAV_ACTIONS[int(jnp.argmax(q[st.agent_pos[0], st.agent_pos[1], st.agent_dir]))]).state
         n += 1
     assert exact == pytest.approx(0.99 ** n, rel=1e-5)
+    # the critics' reading (max, blocked = 0, early stop) is the same on exact maps
+    for kw in ({"combine": "max", "blocked": "zero"}, {"combine": "max", "blocked": "zero", "tol": 1e-6}):
+        v2, _ = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50, **kw)
+        np.testing.assert_allclose(np.asarray(v2), np.asarray(v), atol=1e-6)
+
+
+def test_value_iteration_soft_maps_do_not_accumulate():
+    """A faint "achieved" everywhere: the soft join sums it along paths, the critics' max join does not;
+    a blocked move worth 0 does not let a faint passable map be retried through a wall."""
+    a = jnp.full((9, 9, 4), 0.004)
+    p = jnp.ones((9, 9, 4))
+    v_soft, _ = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50)
+    v_max, _ = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50, combine="max", blocked="zero")
+    assert float(v_soft.min()) > 0.1 and float(v_max.max()) <= 0.004 + 1e-7
+    a = jnp.zeros((9, 9, 4)).at[6, 4, :].set(1.0)  # a goal behind a faint wall at x = 5
+    p = jnp.ones((9, 9, 4)).at[4, :, 0].set(0.01).at[0, :, 2].set(0.0)  # (and no way round the wrap)
+    v_stay, _ = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50)
+    v_zero, _ = value_iteration(a, jnp.zeros_like(a), p, 0.99, 50, combine="max", blocked="zero")
+    assert float(v_stay[4, 4, 0]) > 0.3 and float(v_zero[4, 4, 0]) < 0.02
+    with pytest.raises(ValueError, match="blocked"):
+        value_iteration(a, a, p, 0.99, 1, blocked="bounce")
 
 
 def test_pad_blank_and_pose():

@@ -5,6 +5,14 @@ holds (`achieved`), whether its final action would succeed (`launch`) and whethe
 possible; value iteration with the skill's tau rounds (0 for a skill that acts from where it stands)
 gives V_o = gamma ** n, read at the agent's pose. Trained by policy evaluation of each skill's own
 deterministic policy (`vfs_jax.rl.policy_eval`), so the targets are exact returns.
+
+The passable map is one for all heads (`shared_passable`): every walking skill moves by the same rules,
+so the heads whose goals are rare in the data (GoTo(goal)) learn the motion from the frequent ones.
+Only the walking heads run value iteration; the others are V = max(a, gamma * l). The critics use
+`value_iteration(combine="max", blocked="zero")`, equal to the policies' reading on exact maps: with
+soft maps the policies' "a + (1 - a) ..." sums small achieved probabilities along a path, and MultiRoom's
+large empty outside gave the GoTo(goal) head a flat V of ~0.18 everywhere (the mean return) instead
+of learning where the goal is.
 """
 
 from dataclasses import dataclass
@@ -28,8 +36,38 @@ def thresholds(gamma: float, tau: int) -> tuple[float, float]:
 
 
 def classify(v, lo, hi):
-    """int: 2 achieved, 1 runnable, 0 not runnable."""
+    """int: 2 achieved, 1 runnable, 0 not runnable (`lo` / `hi` scalars or one per skill)."""
     return jnp.where(v >= hi, 2, jnp.where(v > lo, 1, 0))
+
+
+def _split(v, y, default: float, min_count: int) -> float:
+    """The cut between values of negatives (y False) and positives (y True) with the fewest errors, at
+    the midpoint of sorted values (the middle one of ties); `default` if a side has < min_count."""
+    if y.sum() < min_count or (~y).sum() < min_count:
+        return default
+    order = np.argsort(v)
+    vs, ys = v[order], y[order]
+    err = np.concatenate([[0], np.cumsum(ys)]) + ((~ys).sum() - np.concatenate([[0], np.cumsum(~ys)]))
+    cuts = np.concatenate([[vs[0] - 1e-6], (vs[1:] + vs[:-1]) / 2, [vs[-1] + 1e-6]])
+    best = np.flatnonzero(err == err.min())
+    return float(cuts[best[len(best) // 2]])
+
+
+def fit_thresholds(v_hat, labels, default: tuple[float, float], min_count: int = 10):
+    """Per-skill (lo, hi), each float32[k], fitted to `v_hat` [n, k] against `labels` [n, k] (2 / 1 / 0,
+    e.g. `classify` of the training returns): `hi` splits achieved from runnable, `lo` runnable from
+    not runnable, each with the fewest errors between the two classes it separates. A split with fewer
+    than `min_count` examples on a side, or an inverted pair, keeps `default`."""
+    v_hat, labels = np.asarray(v_hat, np.float64), np.asarray(labels)
+    lo, hi = np.empty(v_hat.shape[1]), np.empty(v_hat.shape[1])
+    for j in range(v_hat.shape[1]):
+        v, c = v_hat[:, j], labels[:, j]
+        up, down = c >= 1, c <= 1
+        hi[j] = _split(v[up], c[up] == 2, default[1], min_count)
+        lo[j] = _split(v[down], c[down] == 1, default[0], min_count)
+        if lo[j] >= hi[j]:
+            lo[j], hi[j] = default
+    return lo.astype(np.float32), hi.astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -40,6 +78,8 @@ class LearnedCritics:
     gamma: float = GAMMA
     features: int = 16
     hidden: int = 32
+    shared_passable: bool = True
+    tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: always tau rounds)
 
     @property
     def dim(self) -> int:
@@ -47,7 +87,8 @@ class LearnedCritics:
 
     @property
     def module(self) -> PoseMaps:
-        return PoseMaps(n_heads=self.dim, features=self.features, hidden=self.hidden)
+        return PoseMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
+                        shared_passable=self.shared_passable)
 
     @property
     def rounds(self) -> np.ndarray:
@@ -63,19 +104,26 @@ class LearnedCritics:
         img = jnp.zeros((7, 7, 3), jnp.uint8).at[..., 0].set(C.EMPTY)
         return self.module.init(key, img, jnp.zeros(2, jnp.uint8))
 
-    def value_maps(self, params, obs: SkillObs, with_logits: bool = False):
+    def value_maps(self, params, obs: SkillObs, with_logits: bool = False, tol: float | None = None):
         """float32[W, H, 4, k]: every skill's value at every pose of one observation (and, with
-        `with_logits`, the per-pose (achieved, launch, passable) logits [W, H, 4, k, 3])."""
+        `with_logits`, the per-pose (achieved, launch, passable) logits [W, H, 4, k, 3]). `tol` ends
+        value iteration once converged (`nets.value_iteration`; no gradient)."""
         logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
         a, l, p = (jax.nn.sigmoid(jnp.moveaxis(logit[..., i], -1, 0)) for i in range(3))  # [k, W, H, 4]
-        limit = jnp.asarray(self.rounds)[:, None, None, None]
-        v, _ = value_iteration(a, l, p, self.gamma, int(self.rounds.max()), limit)
+        rounds = self.rounds
+        walk = np.flatnonzero(rounds > 0)
+        v = jnp.maximum(a, self.gamma * l)  # skills that act from where they stand
+        if len(walk):
+            limit = jnp.asarray(rounds[walk])[:, None, None, None]
+            vw, _ = value_iteration(a[walk], l[walk], p[walk], self.gamma, int(rounds.max()), limit, tol,
+                                    blocked="zero", combine="max")
+            v = v.at[walk].set(vw)
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
     def _one(self, params, obs: SkillObs) -> jax.Array:
         x, y, d = agent_pose(obs.image)
-        return self.value_maps(params, obs)[x, y, d]
+        return self.value_maps(params, obs, tol=self.tol)[x, y, d]
 
     def __call__(self, params, obs: SkillObs) -> jax.Array:
         return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image)

@@ -23,11 +23,12 @@ from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
 from vfs_jax.vfs import skill_obs
 
 
-def skill_returns(states, policy, library, gamma, trace: bool = False):
+def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bool = False):
     """(returns, steps, success), each [n, k]: every skill executed from every state of a batch (the
     episode budget reset, so only tau limits a skill). `trace=True` adds the executions' per-step
-    records, each [n, k, tau] (`execute(..., trace=True)`) and `already` [n, k]."""
-    rets, steps, succ, recs, already = [], [], [], [], []
+    records, each [n, k, tau] (`execute(..., trace=True)`) and `already` [n, k]; `poses=True` (without
+    trace) adds int32[n, k, 3], the agent's final (x, y, dir)."""
+    rets, steps, succ, recs, already, final = [], [], [], [], [], []
     mode = "scan" if trace else "while"
     for i in range(len(library)):  # concrete ids: a mixed policy traces only skill i's branch
         run = lambda s: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, policy, library, mode, trace)
@@ -39,9 +40,11 @@ def skill_returns(states, policy, library, gamma, trace: bool = False):
         succ.append(res.success & res.ran)
         already.append(res.success & ~res.ran)
         recs.append(rec)
+        final.append(jnp.concatenate([res.state.agent_pos.astype(jnp.int32),
+                                      res.state.agent_dir.astype(jnp.int32)[:, None]], -1))
     out = jnp.stack(rets, -1), jnp.stack(steps, -1), jnp.stack(succ, -1)
     if not trace:
-        return out
+        return (*out, jnp.stack(final, 1)) if poses else out
     rec = jax.tree.map(lambda *xs: jnp.stack(xs, 1), *recs)
     return (*out, {**rec, "already": jnp.stack(already, -1)})
 
@@ -95,6 +98,7 @@ class CriticConfig:
     max_grad_norm: float = 1.0
     refresh_every: int = 4
     aux_coef: float = 0.0  # > 0 adds the model losses on the executions' steps (measured worse early: see docs)
+    achieved_coef: float = 1.0  # weight of the map losses from the executions' outcomes (CriticTrainer.loss)
 
     def __post_init__(self):
         for name in ("batch", "updates_per_chunk", "refresh_every"):
@@ -103,6 +107,9 @@ class CriticConfig:
                 raise ValueError(f"CriticConfig.{name} must be a positive int, got {v!r}")
         if self.lr <= 0:
             raise ValueError(f"CriticConfig.lr must be > 0, got {self.lr}")
+        for name in ("aux_coef", "achieved_coef"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"CriticConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
 @struct.dataclass
@@ -135,23 +142,60 @@ class CriticTrainer:
         params = self.critics.init(k_net)
         return CriticState(params, self._tx().init(params), policy_params, starts, key, jnp.int32(0), jnp.int32(-1))
 
-    def loss(self, params, obs, target, rec):
+    def map_loss(self, logit, start, target, success, final):
+        """BCE of the per-pose maps where one execution tells their value exactly:
+        - at the start pose, `achieved` = (return == 1) for every skill, and `launch` = (return == gamma)
+          for skills with a final action (it succeeds from there in one step);
+        - where a successful walk ended, `achieved` (skills without a final action) or `launch` at the
+          pose the final action was taken from (one step back for a final forward move onto the goal).
+        With gamma near 1, "achieved" (1) and "one step away" (gamma) differ by less than a regression's
+        error; and a skill whose goal is never at the start pose (GoTo(goal)) gets no other signal for
+        where its launch poses are, since value iteration's max sends the value gradient elsewhere."""
+        lib = library_arrays(self.critics.library)
+        has_final = jnp.asarray(lib["final"] >= 0)
+        k = has_final.shape[0]
+        b, j = jnp.arange(target.shape[0])[:, None], jnp.arange(k)[None, :]
+        x, y, d = (jnp.broadcast_to(t[:, None], target.shape) for t in start)
+        bce = lambda z, t: optax.sigmoid_binary_cross_entropy(z, t.astype(jnp.float32))
+        ach = bce(logit[b, x, y, d, j, 0], target >= 1.0).mean()
+        one = jnp.abs(target - self.critics.gamma) < 1e-6
+        lau = (bce(logit[b, x, y, d, j, 1], one) * has_final).sum() / (has_final.sum() * target.shape[0])
+        if final is None:  # no final poses (traced executions): the start-pose terms only
+            return ach + lau
+        back = has_final & (jnp.asarray(lib["final"]) == C.FORWARD)  # stepped onto the target
+        vec = jnp.asarray(C.DIR_TO_VEC, jnp.int32)[final[..., 2]]
+        fx = final[..., 0] - jnp.where(back, vec[..., 0], 0)
+        fy = final[..., 1] - jnp.where(back, vec[..., 1], 0)
+        walked = (success & (target < 1.0) & jnp.asarray(lib["navigates"])).astype(jnp.float32)
+        end = bce(logit[b, fx, fy, final[..., 2], j, jnp.where(has_final, 1, 0)], jnp.ones_like(walked))
+        end = (end * walked).sum() / jnp.maximum(walked.sum(), 1.0)
+        return ach + lau + end
+
+    def loss(self, params, obs, target, rec, success=None, final=None):
+        """MSE of V at the agent's pose against the return, plus `achieved_coef` x `map_loss`."""
         v_maps, logit = jax.vmap(lambda o: self.critics.value_maps(params, o, True))(obs)
         x, y, d = jax.vmap(agent_pose)(obs.image)
-        v = v_maps[jnp.arange(x.shape[0]), x, y, d]
+        b = jnp.arange(x.shape[0])
+        v = v_maps[b, x, y, d]
         err = v - target
         mse = 0.5 * (err ** 2).mean()
-        aux = model_loss(logit, rec, library_arrays(self.critics.library)["navigates"]) if self.cfg.aux_coef else 0.0
-        return mse + self.cfg.aux_coef * aux, jnp.abs(err).mean(0)
+        loss = mse
+        if self.cfg.achieved_coef:
+            loss = loss + self.cfg.achieved_coef * self.map_loss(logit, (x, y, d), target, success, final)
+        if self.cfg.aux_coef:
+            loss = loss + self.cfg.aux_coef * model_loss(logit, rec, library_arrays(self.critics.library)["navigates"])
+        return loss, jnp.abs(err).mean(0)
 
     def update(self, cs: CriticState):
         c = self.cfg
         key, k_s = jax.random.split(cs.key)
         states, _ = self.sampler.sample(cs.starts, k_s, c.batch)
         out = skill_returns(states, self._policy(cs.policy_params), self.critics.library, self.critics.gamma,
-                            trace=self.cfg.aux_coef > 0)
+                            trace=self.cfg.aux_coef > 0, poses=self.cfg.aux_coef == 0)
         target, rec = out[0], (out[3] if self.cfg.aux_coef > 0 else None)
-        (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(cs.params, skill_obs(states), target, rec)
+        final = out[3] if self.cfg.aux_coef == 0 else None
+        (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(cs.params, skill_obs(states), target, rec,
+                                                                         out[2], final)
         finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
         upd, opt = self._tx().update(grads, cs.opt_state, cs.params)
         keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)

@@ -15,11 +15,13 @@ from vfs_jax.skills.library import Skill, index
 
 def scripted_choice(z: jax.Array, library: tuple[Skill, ...], lo: float = 0.0, hi: float = 1.0) -> jax.Array:
     """The skill id the script picks from the value vector `z` (float32[k]) alone. `lo` / `hi` are the
-    three-way thresholds (exact values: 0 and 1; learned critics: `LearnedCritics.thresholds`)."""
+    three-way thresholds, scalars or one per skill (exact values: 0 and 1; learned critics: the
+    thresholds fitted on training states, `LearnedSkills.thresholds`)."""
     i = lambda name: index(library, name)
-    carrying_key = z[i("Pickup(key)")] >= hi  # Pickup(key) has succeeded: the key is in hand
-    can = lambda name: (z[i(name)] > lo) & (z[i(name)] < hi)  # runnable, not already achieved
-    ball_seen = z[i("GoTo(ball)")] > lo  # reachable, or already faced
+    lo, hi = (jnp.broadcast_to(jnp.asarray(t, z.dtype), z.shape) for t in (lo, hi))
+    carrying_key = z[i("Pickup(key)")] >= hi[i("Pickup(key)")]  # Pickup(key) has succeeded: the key is in hand
+    can = lambda name: (z[i(name)] > lo[i(name)]) & (z[i(name)] < hi[i(name)])  # runnable, not already achieved
+    ball_seen = z[i("GoTo(ball)")] > lo[i("GoTo(ball)")]  # reachable, or already faced
     rules = [
         (can("Pickup(ball)"), i("Pickup(ball)")),
         (ball_seen & carrying_key & can("Drop(key)"), i("Drop(key)")),
