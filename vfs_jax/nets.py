@@ -107,6 +107,40 @@ def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None =
     return v, nav_q(v)
 
 
+def reach(p, pose, gamma, counts: tuple[int, ...], tol: float | None = None):
+    """Discounted reachability from one pose: for each n in `counts` (ascending), D_n[W, H, 4], the best
+    gamma ** moves * product of passable probabilities over paths of at most n moves from `pose` (x, y,
+    dir). With V = max(a, gamma * max(l, Q)) read as a max-product path problem, the value at `pose` is
+    max_q D_n(q) * max(a(q), gamma * l(q)) for every head with n rounds at once, so one map serves all the
+    heads that share the passable map (`value_iteration(combine="max", blocked="zero")` computes the
+    same number at every pose, per head). `tol` stops once no entry moved by more than it (no gradient)."""
+    x, y, d = pose
+    vecs = [(int(dx), int(dy)) for dx, dy in C.DIR_TO_VEC]
+
+    def step(dm):
+        moved = p * dm  # leaving each pose forward
+        fwd = jnp.stack([jnp.roll(moved[..., k], vecs[k], axis=(-2, -1)) for k in range(4)], axis=-1)
+        turn = jnp.maximum(jnp.roll(dm, 1, axis=-1), jnp.roll(dm, -1, axis=-1))
+        return jnp.maximum(dm, gamma * jnp.maximum(fwd, turn))
+
+    dm = jnp.zeros(p.shape, jnp.float32).at[x, y, d].set(1.0)
+    out, done, delta = [], 0, jnp.float32(jnp.inf)
+    for n in counts:
+        if n > done and tol is None:
+            dm = jax.lax.fori_loop(0, n - done, lambda _, m: step(m), dm)
+        elif n > done:
+            def body(c):
+                m, i, _ = c
+                new = step(m)
+                return new, i + 1, jnp.max(jnp.abs(new - m))
+
+            dm, _, delta = jax.lax.while_loop(lambda c: (c[1] < n - done) & (c[2] > tol), body,
+                                              (dm, jnp.int32(0), delta))
+        done = max(done, n)
+        out.append(dm)
+    return out
+
+
 class PoseMaps(nn.Module):
     """Per-pose logits (achieved, launch, passable) for `n_heads` skill heads, or for one skill given by
     `skill` (an embedding of the skill id, when `n_cond` > 0). Input: a padded, agent-blanked image."""

@@ -51,7 +51,7 @@ def test_embed_interface_and_leading_dims():
 
 
 def test_critics_fit_the_exact_values_of_a_fixed_state_set():
-    c = LearnedCritics(LIB)
+    c = LearnedCritics(LIB, tol=None)  # the early stop (a while_loop) has no reverse-mode gradient
     states = _states(16)
     obs = skill_obs(states)
     target = jax.vmap(lambda x: exact_values(x, LIB))(states)
@@ -76,3 +76,43 @@ def test_critics_fit_the_exact_values_of_a_fixed_state_set():
         params, opt = steps(params, opt)
     after = float(jnp.abs(c(params, obs) - target).mean())
     assert after < 0.05 and after < before / 4, (before, after)
+    # Z(s) with the early stop (the default) equals the full tau rounds to well within the critics' error
+    z_stop = LearnedCritics(LIB)(params, obs)
+    np.testing.assert_allclose(np.asarray(z_stop), np.asarray(c(params, obs)), atol=2e-3)
+
+
+def test_fit_thresholds_splits_adjacent_classes_and_keeps_defaults():
+    from vfs_jax.repr.critics import fit_thresholds
+
+    rng = np.random.default_rng(0)
+    lab = rng.integers(0, 3, (400, 3))
+    lab[:, 1] = 0  # a skill that never runs (a box skill): its defaults stay
+    lab[:, 2] = np.where(lab[:, 2] == 1, 2, lab[:, 2])  # no runnable examples: both splits undetermined
+    v = np.where(lab == 2, 0.999, np.where(lab == 1, 0.9, 0.02)) + rng.normal(0, 0.003, lab.shape)
+    lo, hi = fit_thresholds(v, lab, (0.3, 0.995))
+    assert 0.03 < lo[0] < 0.89 and 0.91 < hi[0] < 0.99  # between the clusters, not at the defaults
+    assert np.asarray(classify(jnp.asarray(v[:, 0]), lo[0], hi[0])).tolist() == lab[:, 0].tolist()
+    assert (lo[1], hi[1]) == (np.float32(0.3), np.float32(0.995))
+    assert (lo[2], hi[2]) == (np.float32(0.3), np.float32(0.995))
+
+
+def test_values_at_the_agent_equal_the_value_maps():
+    """Z(s) from one forward reachability map of the agent (`at_agent`, what the embed computes) equals
+    every head's backward value map read at the agent, with and without the early stop."""
+    import dataclasses
+
+    from vfs_jax.nets import agent_pose
+
+    c = LearnedCritics(LIB)
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))  # sharper, varied maps
+    obs = skill_obs(_states(8, seed=1))
+
+    def back(o):
+        x, y, d = agent_pose(o.image)
+        return c.value_maps(params, o)[x, y, d]
+
+    ref = jax.vmap(back)(obs)
+    for tol in (None, 1e-5):
+        got = jax.vmap(lambda o, t=tol: dataclasses.replace(c, tol=t).at_agent(params, o))(obs)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(ref), atol=1e-4)
+    assert float(ref.std()) > 1e-3  # the check is not between two constant outputs

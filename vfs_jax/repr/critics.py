@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, value_iteration
+from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays
@@ -79,7 +79,7 @@ class LearnedCritics:
     features: int = 16
     hidden: int = 32
     shared_passable: bool = True
-    tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: always tau rounds)
+    tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
 
     @property
     def dim(self) -> int:
@@ -121,9 +121,25 @@ class LearnedCritics:
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
+    def at_agent(self, params, obs: SkillObs) -> jax.Array:
+        """float32[k]: every skill's value at the agent's pose of one observation, from one forward
+        reachability map of the agent (`nets.reach`) instead of a value map per head: the same values as
+        `value_maps` read at the agent (tested), about k_walking times cheaper. Needs the shared map."""
+        if not self.shared_passable:
+            x, y, d = agent_pose(obs.image)
+            return self.value_maps(params, obs, tol=self.tol)[x, y, d]
+        logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
+        sig = jax.nn.sigmoid(logit)
+        goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
+        rounds = self.rounds
+        counts = tuple(sorted({int(r) for r in rounds}))
+        maps = reach(sig[..., 0, 2], agent_pose(obs.image), self.gamma, counts, self.tol)
+        per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
+        which = jnp.asarray([counts.index(int(r)) for r in rounds])
+        return per[which, jnp.arange(len(rounds))]
+
     def _one(self, params, obs: SkillObs) -> jax.Array:
-        x, y, d = agent_pose(obs.image)
-        return self.value_maps(params, obs, tol=self.tol)[x, y, d]
+        return self.at_agent(params, obs)
 
     def __call__(self, params, obs: SkillObs) -> jax.Array:
         return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image)
