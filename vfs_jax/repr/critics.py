@@ -121,22 +121,26 @@ class LearnedCritics:
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
-    def at_agent(self, params, obs: SkillObs) -> jax.Array:
+    def at_agent(self, params, obs: SkillObs, with_logits: bool = False, tol="default"):
         """float32[k]: every skill's value at the agent's pose of one observation, from one forward
         reachability map of the agent (`nets.reach`) instead of a value map per head: the same values as
-        `value_maps` read at the agent (tested), about k_walking times cheaper. Needs the shared map."""
+        `value_maps` read at the agent (tested), about k_walking times cheaper. `with_logits` adds the
+        per-pose logits; `tol` defaults to the critics' (None for a gradient)."""
+        tol = self.tol if tol == "default" else tol
         if not self.shared_passable:
             x, y, d = agent_pose(obs.image)
-            return self.value_maps(params, obs, tol=self.tol)[x, y, d]
+            v, logit = self.value_maps(params, obs, True, tol=tol)
+            return (v[x, y, d], logit) if with_logits else v[x, y, d]
         logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
         sig = jax.nn.sigmoid(logit)
         goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        maps = reach(sig[..., 0, 2], agent_pose(obs.image), self.gamma, counts, self.tol)
+        maps = reach(sig[..., 0, 2], agent_pose(obs.image), self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
-        return per[which, jnp.arange(len(rounds))]
+        v = per[which, jnp.arange(len(rounds))]
+        return (v, logit) if with_logits else v
 
     def _one(self, params, obs: SkillObs) -> jax.Array:
         return self.at_agent(params, obs)

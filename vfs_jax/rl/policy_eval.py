@@ -173,10 +173,8 @@ class CriticTrainer:
 
     def loss(self, params, obs, target, rec, success=None, final=None):
         """MSE of V at the agent's pose against the return, plus `achieved_coef` x `map_loss`."""
-        v_maps, logit = jax.vmap(lambda o: self.critics.value_maps(params, o, True))(obs)
+        v, logit = jax.vmap(lambda o: self.critics.at_agent(params, o, True, tol=None))(obs)
         x, y, d = jax.vmap(agent_pose)(obs.image)
-        b = jnp.arange(x.shape[0])
-        v = v_maps[b, x, y, d]
         err = v - target
         mse = 0.5 * (err ** 2).mean()
         loss = mse
