@@ -52,7 +52,7 @@ PRESETS = {
                     A2CConfig(n_envs=8, updates_per_chunk=10), 2, CriticConfig(batch=8, updates_per_chunk=5), 2,
                     held_out=16, results="runs/skills/smoke/results", size=7),
     "cpu": Preset("cpu", TASKS, 16, 16 * 8 * 16, A2CConfig(n_envs=16, updates_per_chunk=250), 24,
-                  CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 24, held_out=2000),
+                  CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 36, held_out=2000),
     "full": Preset("full", TASKS, 64, 64 * 8 * 16, A2CConfig(n_envs=64, updates_per_chunk=250), 40,
                    CriticConfig(batch=128, updates_per_chunk=100, lr=3e-3), 40, held_out=2000),
 }
