@@ -116,3 +116,26 @@ def test_values_at_the_agent_equal_the_value_maps():
         got = jax.vmap(lambda o, t=tol: dataclasses.replace(c, tol=t).at_agent(params, o))(obs)
         np.testing.assert_allclose(np.asarray(got), np.asarray(ref), atol=1e-4)
     assert float(ref.std()) > 1e-3  # the check is not between two constant outputs
+
+
+def test_end_poses_face_the_skills_targets():
+    """The map loss labels a successful walk's end pose: facing the key for GoTo(key), facing the goal
+    (one step back from standing on it) for GoTo(goal), facing the dropped key for Drop(key)."""
+    from envs.maze import constants as C
+    from vfs_jax.rl.policy_eval import end_poses
+
+    sampler = StartSampler(("MultiRoom-N2-S4", "KeyCorridorGoal-S3R3"), walkers=8, pool_size=128, size=25)
+    s = filled(sampler, jax.random.PRNGKey(4)).pool
+    ret, _, succ, final = skill_returns(s, OraclePolicy(LIB), LIB, 0.99, poses=True)
+    fx, fy = (np.asarray(t) for t in end_poses(final, LIB))
+    final, succ, ret = np.asarray(final), np.asarray(succ), np.asarray(ret)
+    grid = np.asarray(s.grid)
+    names = [sk.name for sk in LIB]
+    checked = 0
+    for name, obj in (("GoTo(key)", C.KEY), ("GoTo(goal)", C.GOAL), ("GoTo(door)", C.DOOR)):
+        j = names.index(name)
+        for i in np.flatnonzero(succ[:, j] & (ret[:, j] < 1)):
+            dx, dy = C.DIR_TO_VEC[final[i, j, 2]]
+            assert grid[i, fx[i, j] + dx, fy[i, j] + dy, 0] == obj, (name, i)
+            checked += 1
+    assert checked >= 10

@@ -84,6 +84,16 @@ def model_loss(logit, rec, navigates):
     return ach + launch + passable
 
 
+def end_poses(final, library):
+    """(x, y) [n, k] of the pose a successful walk ends its skill from: the final pose, or one step back
+    for a skill whose final action is a forward move onto its target (GoTo(goal)); `final` [n, k, 3]
+    is `skill_returns(..., poses=True)`'s (x, y, dir)."""
+    fin = jnp.asarray(library_arrays(library)["final"])
+    vec = jnp.asarray(C.DIR_TO_VEC, jnp.int32)[final[..., 2]]
+    back = fin == C.FORWARD
+    return final[..., 0] - jnp.where(back, vec[..., 0], 0), final[..., 1] - jnp.where(back, vec[..., 1], 0)
+
+
 def exact_labels(states, library):
     """int32[n, k]: the oracle's three-way label, 2 achieved / 1 runnable / 0 not runnable."""
     done, can, _ = jax.vmap(lambda s: analyse(s, library))(states)
@@ -162,10 +172,7 @@ class CriticTrainer:
         lau = (bce(logit[b, x, y, d, j, 1], one) * has_final).sum() / (has_final.sum() * target.shape[0])
         if final is None:  # no final poses (traced executions): the start-pose terms only
             return ach + lau
-        back = has_final & (jnp.asarray(lib["final"]) == C.FORWARD)  # stepped onto the target
-        vec = jnp.asarray(C.DIR_TO_VEC, jnp.int32)[final[..., 2]]
-        fx = final[..., 0] - jnp.where(back, vec[..., 0], 0)
-        fy = final[..., 1] - jnp.where(back, vec[..., 1], 0)
+        fx, fy = end_poses(final, self.critics.library)
         walked = (success & (target < 1.0) & jnp.asarray(lib["navigates"])).astype(jnp.float32)
         end = bce(logit[b, fx, fy, final[..., 2], j, jnp.where(has_final, 1, 0)], jnp.ones_like(walked))
         end = (end * walked).sum() / jnp.maximum(walked.sum(), 1.0)
