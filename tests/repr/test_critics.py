@@ -124,18 +124,18 @@ def test_end_poses_face_the_skills_targets():
     from envs.maze import constants as C
     from vfs_jax.rl.policy_eval import end_poses
 
-    sampler = StartSampler(("MultiRoom-N2-S4", "KeyCorridorGoal-S3R3"), walkers=8, pool_size=128, size=25)
+    sampler = StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=128, size=7)  # has a goal square
     s = filled(sampler, jax.random.PRNGKey(4)).pool
     ret, _, succ, final = skill_returns(s, OraclePolicy(LIB), LIB, 0.99, poses=True)
     fx, fy = (np.asarray(t) for t in end_poses(final, LIB))
     final, succ, ret = np.asarray(final), np.asarray(succ), np.asarray(ret)
     grid = np.asarray(s.grid)
     names = [sk.name for sk in LIB]
-    checked = 0
+    checked = {}
     for name, obj in (("GoTo(key)", C.KEY), ("GoTo(goal)", C.GOAL), ("GoTo(door)", C.DOOR)):
         j = names.index(name)
         for i in np.flatnonzero(succ[:, j] & (ret[:, j] < 1)):
             dx, dy = C.DIR_TO_VEC[final[i, j, 2]]
             assert grid[i, fx[i, j] + dx, fy[i, j] + dy, 0] == obj, (name, i)
-            checked += 1
-    assert checked >= 10
+            checked[name] = checked.get(name, 0) + 1
+    assert checked.get("GoTo(goal)", 0) >= 1 and sum(checked.values()) >= 10, checked
