@@ -104,11 +104,15 @@ class LearnedCritics:
         img = jnp.zeros((7, 7, 3), jnp.uint8).at[..., 0].set(C.EMPTY)
         return self.module.init(key, img, jnp.zeros(2, jnp.uint8))
 
+    def logits(self, params, obs: SkillObs) -> jax.Array:
+        """float32[W, H, 4, k, 3]: the per-pose (achieved, launch, passable) logits of one observation."""
+        return self.module.apply(params, blank_agent(obs.image), obs.carrying)
+
     def value_maps(self, params, obs: SkillObs, with_logits: bool = False, tol: float | None = None):
         """float32[W, H, 4, k]: every skill's value at every pose of one observation (and, with
         `with_logits`, the per-pose (achieved, launch, passable) logits [W, H, 4, k, 3]). `tol` ends
         value iteration once converged (`nets.value_iteration`; no gradient)."""
-        logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
+        logit = self.logits(params, obs)
         a, l, p = (jax.nn.sigmoid(jnp.moveaxis(logit[..., i], -1, 0)) for i in range(3))  # [k, W, H, 4]
         rounds = self.rounds
         walk = np.flatnonzero(rounds > 0)
@@ -131,7 +135,7 @@ class LearnedCritics:
             x, y, d = agent_pose(obs.image)
             v, logit = self.value_maps(params, obs, True, tol=tol)
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
-        logit = self.module.apply(params, blank_agent(obs.image), obs.carrying)  # [W, H, 4, k, 3]
+        logit = self.logits(params, obs)
         sig = jax.nn.sigmoid(logit)
         goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds

@@ -10,6 +10,7 @@ Defaults are those of `lcswillems/rl-starter-files` (the paper's A2C): lr 1e-3, 
 lambda 0.95, entropy 0.01, value 0.5, grad-norm 0.5, RMSProp alpha 0.99 / eps 1e-8, 16 envs x 8 steps.
 """
 
+import functools
 from dataclasses import dataclass
 
 import jax
@@ -19,6 +20,7 @@ from flax import struct
 
 from envs.maze import core
 from vfs_jax.nets import NAV_ACTIONS
+from vfs_jax.rl import guard
 from vfs_jax.skills import oracle
 from vfs_jax.skills.executor import present
 from vfs_jax.skills.learned import SkillNet
@@ -192,9 +194,9 @@ class A2C:
         _, recs = self.rollout(ts.params, states, slot, k_roll)
         adv, ret = gae(recs["reward"], recs["value"], recs["done"], jnp.zeros(c.n_envs), c.gamma, c.gae_lambda)
         (loss, aux), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, states, slot, recs, adv, ret)
-        finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+        finite = guard.finite(loss, grads)
         upd, opt = self._tx().update(grads, ts.opt_state, ts.params)
-        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)
+        keep = functools.partial(guard.keep, finite)
         params = keep(optax.apply_updates(ts.params, upd), ts.params)
         starts = jax.lax.cond(ts.updates % c.refresh_every == c.refresh_every - 1, self.sampler.step,
                               lambda s: s, ts.starts)

@@ -19,6 +19,7 @@ Choices the paper leaves open (documented in docs/ARCHITECTURE.md, measured in r
   the host stops with an error naming it.
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import flax.linen as nn
@@ -28,7 +29,7 @@ import optax
 from flax import struct
 
 from envs.maze.autoreset import AutoReset, AutoResetState
-from vfs_jax.rl import replay
+from vfs_jax.rl import guard, replay
 from vfs_jax.skills.executor import execute
 from vfs_jax.vfs import skill_obs
 
@@ -200,10 +201,10 @@ class Trainer:
     def _update(self, ts: TrainState, hp: HParams, key):
         batch = replay.sample(ts.buffer, key, self.cfg.batch_size)
         (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma)
-        finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+        finite = guard.finite(loss, grads)
         upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)
         params = optax.apply_updates(ts.params, upd)
-        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)
+        keep = functools.partial(guard.keep, finite)
         updates = ts.updates + finite.astype(jnp.int32)
         params = keep(params, ts.params)
         target = jax.tree.map(lambda t, p: jnp.where(finite & (updates % hp.target_period == 0), p, t),

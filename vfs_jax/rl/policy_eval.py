@@ -7,6 +7,7 @@ then exact supervision (TD(lambda) would only add bootstrapping bias here). `Cri
 PureJaxRL shape: `init(key, starts) -> CriticState`, `chunk(state) -> (state, metrics)`.
 """
 
+import functools
 from dataclasses import dataclass
 
 import jax
@@ -17,6 +18,7 @@ from flax import struct
 from envs.maze import constants as C
 from vfs_jax.nets import agent_pose
 from vfs_jax.repr.critics import LearnedCritics
+from vfs_jax.rl import guard
 from vfs_jax.skills.executor import execute
 from vfs_jax.skills.oracle import analyse, library_arrays
 from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
@@ -201,9 +203,9 @@ class CriticTrainer:
         final = out[3] if self.cfg.aux_coef == 0 else None
         (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(cs.params, skill_obs(states), target, rec,
                                                                          out[2], final)
-        finite = jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+        finite = guard.finite(loss, grads)
         upd, opt = self._tx().update(grads, cs.opt_state, cs.params)
-        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(finite, n, o), new, old)
+        keep = functools.partial(guard.keep, finite)
         starts = jax.lax.cond(cs.updates % c.refresh_every == c.refresh_every - 1, self.sampler.step,
                               lambda s: s, cs.starts)
         cs = cs.replace(params=keep(optax.apply_updates(cs.params, upd), cs.params),

@@ -1,0 +1,19 @@
+"""The learners' NaN guard: an update whose loss or gradients are not finite is never applied.
+
+`finite(loss, grads)` says whether a step may be applied; `keep(ok, new, old)` picks the new pytree
+when it may, the old one otherwise. The learners record the first bad step (`nan_step`) so the host
+stops with an error that names it (`vfs_jax.run.Run.check_finite`).
+"""
+
+import jax
+import jax.numpy as jnp
+
+
+def finite(loss, grads) -> jax.Array:
+    """bool[]: the loss and every gradient leaf are finite."""
+    return jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]))
+
+
+def keep(ok, new, old):
+    """`new` where `ok`, else `old`, leaf by leaf."""
+    return jax.tree.map(lambda n, o: jnp.where(ok, n, o), new, old)
