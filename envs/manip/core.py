@@ -121,30 +121,38 @@ def _quat_mul(a, b):
 
 def grip_candidate(phys: Physics, state: State) -> jax.Array:
     """The object the cup would grip now, or -1 (present, under the cup centre, top face at the cup face)."""
-    d = state.data
+    return _candidate(phys, state.data, state.present)
+
+
+def _candidate(phys: Physics, d, present: jax.Array) -> jax.Array:
     tcp = tcp_pos(phys, d)
     pos = object_pos(phys, d)[:N_OBJECTS]
     xy_ok = jnp.linalg.norm(pos[:, :2] - tcp[:2], axis=-1) < GRIP_XY * jnp.asarray(RADII)
     gap = top_z(phys, d)[:N_OBJECTS] - tcp[2]
-    ok = state.present & xy_ok & (gap > GRIP_Z[0]) & (gap < GRIP_Z[1])
+    ok = present & xy_ok & (gap > GRIP_Z[0]) & (gap < GRIP_Z[1])
     return jnp.where(ok.any(), jnp.argmax(ok), -1)
 
 
-def suction(phys: Physics, state: State, on: jax.Array) -> State:
-    """Switch the weld: grip the candidate when turned on with nothing held, release everything when off."""
-    d = state.data
-    cand = grip_candidate(phys, state)
-    grab = on & (state.held < 0) & (cand >= 0)
-    held = jnp.where(on, jnp.where(grab, cand, state.held), -1)
+def grip(phys: Physics, d, present: jax.Array, held: jax.Array, on: jax.Array, weld: jax.Array):
+    """The suction switch on any data with MJX's kinematics fields (`mjx.Data`, or C MuJoCo's read through
+    `reference.KinematicsView`): (held, weld) after it. Turned on with nothing held, it grips the candidate
+    at the relative pose it has now (that pose becomes the object's weld row); turned off, it lets go."""
+    cand = _candidate(phys, d, present)
+    grab = on & (held < 0) & (cand >= 0)
+    new_held = jnp.where(on, jnp.where(grab, cand, held), -1)
     i = jnp.maximum(cand, 0)
     body = jnp.asarray(phys.bodies[:N_OBJECTS])[i]
     cup_q, obj_q = d.xquat[phys.cup_body], d.xquat[body]
     relpos = d.xmat[phys.cup_body].T @ (d.xpos[body] - d.xpos[phys.cup_body])
     row = jnp.concatenate([jnp.zeros(3), relpos, _quat_mul(_quat_inv(cup_q), obj_q), jnp.ones(1)])
-    row = jnp.zeros(state.weld.shape[1]).at[:11].set(row)  # [anchor, relpos, relquat, torquescale, pad]
-    weld = jnp.where(grab, state.weld.at[i].set(row), state.weld)
-    active = jnp.arange(N_OBJECTS) == held
-    data = d.replace(eq_active=active)
+    row = jnp.zeros(weld.shape[1], weld.dtype).at[:11].set(row)  # [anchor, relpos, relquat, torquescale, pad]
+    return new_held, jnp.where(grab, weld.at[i].set(row), weld)
+
+
+def suction(phys: Physics, state: State, on: jax.Array) -> State:
+    """Switch the weld: grip the candidate when turned on with nothing held, release everything when off."""
+    held, weld = grip(phys, state.data, state.present, state.held, on, state.weld)
+    data = state.data.replace(eq_active=jnp.arange(N_OBJECTS) == held)
     return state.replace(data=data, weld=weld, held=held)
 
 

@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from envs.manip import goals
 from envs.manip.env import NAMES, make
-from envs.manip.skills import FAILURES
+from envs.manip.skills import FAILURES, value
 
 HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}
 
@@ -65,7 +65,7 @@ class ManipGymEnv(gymnasium.Env):
     def step(self, action):
         """Run skill `action` (an int in [0, 90)) -> (obs, reward, terminated, truncated, info): reward 1
         and terminated once the goal holds, truncated after `horizon` skills; info has the skill's
-        success and its failure cause."""
+        success, its failure cause, its control steps and its value gamma ** T * 1{success}."""
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
@@ -73,7 +73,8 @@ class ManipGymEnv(gymnasium.Env):
         self._state, obs, reached, info = self._step(self._state, self._must, jnp.int32(action))
         self._t += 1
         done = bool(reached)
-        info = {"skill_success": bool(info.success), "failure": FAILURES[int(info.failure)]}
+        info = {"skill_success": bool(info.success), "failure": FAILURES[int(info.failure)],
+                "control_steps": int(info.steps), "skill_value": float(value(info))}
         return jax.tree.map(np.asarray, obs), float(done), done, self._t >= self.horizon and not done, info
 
     def render(self):

@@ -5,6 +5,7 @@ from collections.abc import Callable
 
 import mujoco
 import numpy as np
+from flax import struct
 
 from envs.manip import arm, core
 
@@ -35,3 +36,22 @@ def step(m: mujoco.MjModel, d: mujoco.MjData, action: np.ndarray, substeps: int,
         mujoco.mj_step(m, d)
         if after is not None:
             after(i)
+
+
+@struct.dataclass
+class KinematicsView:
+    """C MuJoCo data read through MJX's field names and shapes (xmat, geom_xmat as [n, 3, 3]), so the
+    kinematic helpers of `core` (object poses, top faces, the cup's grip) run on it unchanged (a pytree:
+    it can enter a jitted function)."""
+
+    xpos: np.ndarray
+    xquat: np.ndarray
+    xmat: np.ndarray
+    geom_xmat: np.ndarray
+    site_xpos: np.ndarray
+
+    @classmethod
+    def of(cls, d: mujoco.MjData) -> "KinematicsView":
+        f32 = lambda x: np.asarray(x, np.float32)
+        return cls(f32(d.xpos), f32(d.xquat), f32(d.xmat).reshape(-1, 3, 3), f32(d.geom_xmat).reshape(-1, 3, 3),
+                   f32(d.site_xpos))

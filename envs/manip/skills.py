@@ -5,7 +5,16 @@ controller plans 14 TCP waypoints (above A, down, settle, suction on, lift, carr
 lower until A's bottom is 4 mm over the table, settle, release, back home), solves IK for each (warm-started chain), and
 then runs them open-loop: one waypoint per control step. The destination is the point at footprint gap
 `PLACE_GAP` from B, among 12 directions around B, that is clearest of the other objects and the table edge.
-A skill whose A or B is not on the table is a no-op (state unchanged, `valid` False).
+A skill whose A or B is not on the table is a no-op (state unchanged, `valid` False). A skill whose
+relation already holds (A near B, A not in the cup) ends at once as a success: T = 0 control steps, the
+state unchanged (`already` True).
+
+Values (issue "Table-top value functions"): V_o(s) = GAMMA ** T * 1{success}, T the control steps run,
+GAMMA per control step. Execution is deterministic, so one execution gives V exactly (`value`). The
+closed form (`closed_form_values`) is 1 for a held relation, GAMMA ** 14 when A and B are present and the
+relation does not hold, 0 when A or B is absent; it is wrong exactly where a move fails.
+GAMMA = 0.98 puts a held relation (1.0) and a 14-step move (0.754) far apart, where a critic's error
+cannot confuse them, and still leaves 0.754 far above an absent pair's 0.
 """
 
 import jax
@@ -26,6 +35,7 @@ RELEASE_CLEARANCE = 0.004
 HOME_TCP = np.array([0.30, 0.0, SAFE_Z], np.float32)
 DIRECTIONS = 12
 FAILURES = ("none", "invalid", "no_grip", "not_near", "still_held")
+GAMMA = 0.98  # discount per control step of the skill values
 
 
 @struct.dataclass
@@ -36,6 +46,8 @@ class SkillInfo:
     gripped: jax.Array  # bool: the cup held A after the grip step
     gap: jax.Array  # f32: footprint gap A-B at the end (metres)
     disturbed: jax.Array  # f32: largest displacement of another object (metres)
+    steps: jax.Array  # int32: control steps run, T (0 for a no-op or a relation that already held)
+    already: jax.Array  # bool: the relation held at the start, so the skill ended at once as a success
 
 
 def _as_int(x, what: str, n: int, names=None) -> int:
@@ -127,34 +139,85 @@ def control_actions(phys: core.Physics, state: core.State, a: jax.Array, b: jax.
     return jnp.concatenate([q, suction[:, None]], -1)
 
 
-def execute(phys: core.Physics, state: core.State, skill: jax.Array) -> tuple[core.State, SkillInfo]:
-    """Run MoveANearB(skill) for CONTROL_STEPS control steps (jittable, vmappable)."""
-    a, b = skill_objects(jnp.asarray(skill, jnp.int32))
+def relation_holds(phys: core.Physics, state: core.State) -> jax.Array:
+    """bool[90]: for every skill, its relation already holds (A and B present, A near B, A not in the cup)."""
+    a, b = skill_objects(jnp.arange(N_SKILLS))
+    near = goals.near_matrix(core.object_pos(phys, state.data)[: core.N_OBJECTS, :2], state.present)
+    return near[a, b] & (state.held != a)
+
+
+def closed_form_values(phys: core.Physics, state: core.State, gamma: float = GAMMA) -> jax.Array:
+    """f32[90], the values without executing: 1 where the relation holds, gamma ** 14 where A and B are on
+    the table (the move is assumed to succeed), 0 where A or B is absent. Wrong only where a move fails."""
+    a, b = skill_objects(jnp.arange(N_SKILLS))
+    both = state.present[a] & state.present[b]
+    return jnp.where(relation_holds(phys, state), 1.0, jnp.where(both, jnp.float32(gamma) ** CONTROL_STEPS, 0.0))
+
+
+def value(info: SkillInfo, gamma: float = GAMMA) -> jax.Array:
+    """f32: the executed skill's value gamma ** T * 1{success} (exact: execution is deterministic)."""
+    return jnp.where(info.success, jnp.float32(gamma) ** info.steps.astype(jnp.float32), 0.0)
+
+
+@struct.dataclass
+class Begin:
+    """What a skill knows at its start: its objects, whether it runs, and where the objects were."""
+
+    a: jax.Array
+    b: jax.Array
+    valid: jax.Array  # A and B on the table
+    already: jax.Array  # the relation holds: an immediate success
+    ran: jax.Array  # valid and not already: the control steps run
+    start_xy: jax.Array  # f32[N, 2]
+    gap0: jax.Array
+
+
+def begin(phys: core.Physics, state: core.State, skill: jax.Array) -> Begin:
+    skill = jnp.asarray(skill, jnp.int32)
+    a, b = skill_objects(skill)
     valid = state.present[a] & state.present[b] & (skill >= 0) & (skill < N_SKILLS)
-    actions = control_actions(phys, state, a, b)
     start_xy = core.object_pos(phys, state.data)[: core.N_OBJECTS, :2]
+    gap0 = goals.gaps(start_xy)[a, b]
+    already = valid & (gap0 < goals.NEAR) & (state.held != a)
+    return Begin(a, b, valid, already, valid & ~already, start_xy, gap0)
 
-    def body(s, act):
-        s = core.step(phys, s, act)
-        return s, s.held
 
-    end, held = jax.lax.scan(body, state, actions)
+def finish(phys: core.Physics, state: core.State, end: core.State, held: jax.Array, bg: Begin):
+    """(state, SkillInfo) from the end of the control steps (`end`, the cup's object after each step
+    `held` [14]); the start state where the skill did not run."""
+    a, b, ran = bg.a, bg.b, bg.ran
     gripped = held[5] == a
     xy = core.object_pos(phys, end.data)[: core.N_OBJECTS, :2]
-    gap = goals.gaps(xy)[a, b]
+    gap = jnp.where(ran, goals.gaps(xy)[a, b], bg.gap0)
     near = gap < goals.NEAR
     released = end.held < 0
-    moved = jnp.linalg.norm(xy - start_xy, axis=-1)
+    moved = jnp.linalg.norm(xy - bg.start_xy, axis=-1)
     others = end.present & (jnp.arange(core.N_OBJECTS) != a)
     disturbed = jnp.max(jnp.where(others, moved, 0.0))
-    success = valid & gripped & near & released
-    failure = jnp.select(
-        [~valid, ~gripped, ~released, ~near], [1, 2, 4, 3], 0
-    ).astype(jnp.int32)
-    out = jax.tree.map(lambda new, old: jnp.where(valid, new, old), end, state)
-    info = SkillInfo(valid=valid, success=success, failure=failure, gripped=gripped & valid, gap=gap,
-                     disturbed=jnp.where(valid, disturbed, 0.0))
+    success = bg.already | (ran & gripped & near & released)
+    failure = jnp.select([~bg.valid, bg.already, ~gripped, ~released, ~near], [1, 0, 2, 4, 3], 0).astype(jnp.int32)
+    out = jax.tree.map(lambda new, old: jnp.where(ran, new, old), end, state)
+    info = SkillInfo(valid=bg.valid, success=success, failure=failure, gripped=gripped & ran, gap=gap,
+                     disturbed=jnp.where(ran, disturbed, 0.0), steps=jnp.where(ran, CONTROL_STEPS, 0).astype(jnp.int32),
+                     already=bg.already)
     return out, info
+
+
+def execute(phys: core.Physics, state: core.State, skill: jax.Array) -> tuple[core.State, SkillInfo]:
+    """Run MoveANearB(skill) for CONTROL_STEPS control steps in MJX (jittable, vmappable); a no-op when A or
+    B is absent, and an immediate success (0 steps) when the relation already holds."""
+    bg = begin(phys, state, skill)
+
+    def move(s):
+        def body(s, act):
+            s = core.step(phys, s, act)
+            return s, s.held
+
+        return jax.lax.scan(body, s, control_actions(phys, s, bg.a, bg.b))
+
+    # a cond skips the physics for one state; under vmap it becomes a select (both branches run)
+    end, held = jax.lax.cond(bg.ran, move, lambda s: (s, jnp.full((CONTROL_STEPS,), -1, jnp.int32)), state)
+    return finish(phys, state, end, held, bg)
 
 
 def random_valid_skill(key: jax.Array, present: jax.Array) -> jax.Array:
