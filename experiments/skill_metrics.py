@@ -90,7 +90,8 @@ def evaluate(p, policy, critics, cparams, key, lo=None, hi=None) -> dict:
         both = r["succ"][:, j] & r["osucc"][:, j]
         row.update(
             tested=True, success=float(r["succ"][:, j].mean()), oracle_success=float(r["osucc"][:, j].mean()),
-            success_ratio=float(r["succ"][:, j].sum() / max(r["osucc"][:, j].sum(), 1)),
+            # None where the oracle never succeeds (e.g. Drop(ball): no held-out state carries the ball)
+            success_ratio=float(r["succ"][:, j].sum() / r["osucc"][:, j].sum()) if r["osucc"][:, j].any() else None,
             mean_steps=float(r["steps"][both, j].mean()) if both.any() else None,
             oracle_steps=float(r["osteps"][both, j].mean()) if both.any() else None,
             critic_mae_return=float(np.abs(r["v_hat"][:, j] - r["ret"][:, j]).mean()),
