@@ -90,9 +90,15 @@ def main():
         if getattr(a, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1")
     threads = a.threads or os.cpu_count() or 1
-    rows = run(a.task, a.batch, threads, a.repeats, a.mjx_batch)
     command = " ".join(["python -m experiments.bench_manip_skills", *sys.argv[1:]])
-    runinfo.write_json(a.json, {"task": a.task, "rows": rows, "command": command, **runinfo.meta()})
+    done = []
+
+    def emit(row):  # print each row and rewrite the JSON, so a run cut short keeps its rows
+        print(row)
+        done.append(row)
+        runinfo.write_json(a.json, {"task": a.task, "rows": done, "command": command, **runinfo.meta()})
+
+    run(a.task, a.batch, threads, a.repeats, a.mjx_batch, log=emit)
 
 
 if __name__ == "__main__":

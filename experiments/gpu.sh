@@ -7,8 +7,9 @@
 #   (build the wheels with `../shared/device/wheels.sh tqdm==<version>`: train_maze needs tqdm)
 # PART skills (issue 12): bench_skills_learned_gpu.json (oracle vs learned skills), train_skills --preset full
 #   (results under $OUT/skills_full; checkpoints stay on the machine)
-# PART headline (issues 12, 13): train_skills --preset full, then train_maze --preset full with the learned
-#   critics and policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
+# PART headline (issues 12, 13, 14): bench_manip_skills (MJX beside C MuJoCo on the host cores, camera
+#   included), train_skills --preset full, then train_maze --preset full with the learned critics and
+#   policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
@@ -42,6 +43,8 @@ case $part in
     cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
     cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null ;;
   headline)
+    step "${MANIP_S:-110}" experiments.bench_manip_skills --task Tabletop-O10 --batch 4096 --repeats 2 \
+      --json "$out/bench_manip_skills_gpu.json"
     step "${TRAIN_S:-300}" experiments.train_skills --preset full --out /tmp/skills_full --results "$out/skills_full"
     cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
     cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null

@@ -9,7 +9,8 @@ when A ends released with a footprint gap to B below 5 cm (`envs.manip.goals.NEA
 It also checks the skill values V = gamma ** T * 1{success} (`envs.manip.skills.value`) against their
 closed form (1 held / gamma ** 14 to move / 0 absent, `closed_form_values`) and counts, per case, where
 they disagree (a failed move). `--repeat` runs each skill a second time from where it ended, so the
-"held" case (an immediate success) is checked on executions too; it doubles the cost.
+"held" case (an immediate success) is checked on executions too; it doubles the cost. `--backend c` runs
+the same scenes and skills with the physics on C MuJoCo (`envs.manip.cskill`), about 15x faster on a CPU.
 """
 
 import argparse
@@ -19,6 +20,7 @@ import jax
 import numpy as np
 
 import envs.manip as manip
+from envs.manip.cskill import CSkillStep
 from envs.manip.skills import FAILURES
 from experiments import runinfo
 
@@ -37,7 +39,30 @@ def value_check(closed, info, gamma: float) -> dict:
     return {c: {"n": int((case == i).sum()), "wrong": int((wrong & (case == i)).sum())} for i, c in enumerate(CASES)}
 
 
-def run(task: str, episodes: int, batch: int, seed: int = 0, log=print, repeat: bool = False) -> dict:
+def _c_runner(env, repeat: bool):
+    """The same executions as `Env.random_execution` (same keys, same scenes and skills), physics on C MuJoCo."""
+    ph, cstep = env.physics, CSkillStep(env)
+    closed = lambda s, k: manip.skills.closed_form_values(ph, s)[k]
+
+    def prep(key):
+        k_reset, k_skill = jax.random.split(key)
+        s = env.reset(k_reset)
+        k = manip.skills.random_valid_skill(k_skill, s.present)
+        return s, k, closed(s, k)
+
+    prep, closed_b = jax.jit(jax.vmap(prep)), jax.jit(jax.vmap(closed))
+
+    def fn(keys):
+        start, skill, c0 = prep(keys)
+        end, info = cstep(start, skill)
+        out = (skill, info, c0)
+        return (*out, cstep(end, skill)[1], closed_b(end, skill)) if repeat else out
+
+    return fn
+
+
+def run(task: str, episodes: int, batch: int, seed: int = 0, log=print, repeat: bool = False,
+        backend: str = "mjx") -> dict:
     env = manip.make(task)
     ph = env.physics
 
@@ -48,7 +73,7 @@ def run(task: str, episodes: int, batch: int, seed: int = 0, log=print, repeat: 
             out = (*out, env.step(end, skill)[1], manip.skills.closed_form_values(ph, end)[skill])
         return out
 
-    fn = jax.jit(jax.vmap(one))
+    fn = jax.jit(jax.vmap(one)) if backend == "mjx" else _c_runner(env, repeat)
     keys = jax.random.split(jax.random.PRNGKey(seed), -(-episodes // batch) * batch).reshape(-1, batch, 2)
     t0 = time.perf_counter()
     jax.block_until_ready(fn(keys[0]))
@@ -81,7 +106,7 @@ def run(task: str, episodes: int, batch: int, seed: int = 0, log=print, repeat: 
         "control_steps_per_skill": manip.skills.CONTROL_STEPS, "physics_steps_per_skill":
             manip.skills.CONTROL_STEPS * env.config.substeps, "seconds_per_skill_sim": manip.skills.CONTROL_STEPS
             * env.physics.dt, "compile_s": compile_s, "run_s": run_s, "executions_per_s": episodes / run_s,
-        "batch": batch, "values": values, **runinfo.meta(), "per_skill": per_skill,
+        "batch": batch, "backend": backend, "values": values, **runinfo.meta(), "per_skill": per_skill,
     }
 
 
@@ -93,12 +118,13 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     p.add_argument("--repeat", action="store_true", help="run each skill twice (checks the held case's value)")
+    p.add_argument("--backend", choices=("mjx", "c"), default="mjx", help="MJX, or C MuJoCo (envs.manip.cskill)")
     a = p.parse_args()
     if a.episodes < 1 or a.batch < 1:
         p.error("--episodes and --batch must be >= 1")
     results = []
     for task in a.tasks.split(","):
-        r = run(task, a.episodes, min(a.batch, a.episodes), a.seed, repeat=a.repeat)
+        r = run(task, a.episodes, min(a.batch, a.episodes), a.seed, repeat=a.repeat, backend=a.backend)
         worst = sorted(r["per_skill"].items(), key=lambda kv: kv[1]["success"])[:5]
         print(f"{task}: success {r['success']:.3f} over {a.episodes} executions; failures {r['failures']}; "
               f"{r['executions_per_s']:.1f} executions/s (compile {r['compile_s']:.0f}s)")

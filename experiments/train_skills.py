@@ -16,13 +16,12 @@ import time
 
 import jax
 import numpy as np
-from tqdm import tqdm
 
 from experiments import runinfo
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl.actor_critic import A2C, A2CConfig
 from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
-from vfs_jax.run import Run, write_json
+from vfs_jax.run import Run, run_chunks, write_json
 from vfs_jax.skills import default_library
 from vfs_jax.skills.bundle import load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
@@ -58,24 +57,6 @@ PRESETS = {
 }
 
 
-def _loop(run: Run, init_fn, chunk_fn, n_chunks: int, desc: str, record, total: int | None = None):
-    """Resume, then run chunks up to `n_chunks` with a bar and a checkpoint after each."""
-    state, history = run.resume(init_fn)
-    bar = tqdm(range(len(history), n_chunks), initial=len(history), total=total or n_chunks, desc=desc,
-               file=sys.stderr)
-    for c in bar:
-        t0 = time.perf_counter()
-        state, m = chunk_fn(state)
-        m = jax.device_get(m)
-        Run.check_finite(m, c)
-        rec = {"chunk": c + 1, "seconds": time.perf_counter() - t0, **record(m)}
-        history.append(rec)
-        run.save(c + 1, state, history)
-        bar.set_postfix({k: f"{v:.3g}" for k, v in rec.items() if isinstance(v, float) and k != "seconds"})
-    bar.close()
-    return state, history
-
-
 @functools.lru_cache(maxsize=None)
 def _jitted(learner):
     """Compiled init / chunk / walker step of a learner (a frozen dataclass), once per process."""
@@ -96,7 +77,7 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None)
     rec = lambda m: {"success": float(m["successes"] / max(m["episodes"], 1)), "entropy": float(m["entropy"]),
                      "aux": float(m["aux"]), "steps": float(m["steps"])}
     n = p.goto_chunks if stop_after is None else min(stop_after, p.goto_chunks)
-    state, hist = _loop(run, init, chunk_fn, n, f"GoTo A2C ({p.name})", rec, p.goto_chunks)
+    state, hist = run_chunks(run, init, chunk_fn, n, f"GoTo A2C ({p.name})", rec, p.goto_chunks)
     run.close()
     return a2c, state, hist
 
@@ -114,7 +95,7 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params):
     k_pool, k_init = jax.random.split(key)
     init = lambda: init_fn(k_init, filled(sampler, k_pool, step), policy_params)
     rec = lambda m: {"loss": float(m["loss"]), "mae": np.asarray(m["mae"]).tolist()}
-    state, hist = _loop(run, init, chunk_fn, p.critic_chunks, f"critics ({p.name})", rec)
+    state, hist = run_chunks(run, init, chunk_fn, p.critic_chunks, f"critics ({p.name})", rec)
     run.close()
     return ct, state, hist
 

@@ -13,11 +13,14 @@ a stop with a clear error on a non-finite loss, and atomic JSON writes.
 import json
 import os
 import pathlib
+import sys
 import tempfile
+import time
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+from tqdm import tqdm
 
 
 def write_json(path, payload) -> None:
@@ -96,3 +99,23 @@ class Run:
 
     def close(self):
         self.ckpt.close()
+
+
+def run_chunks(run: Run, init_fn, chunk_fn, n_chunks: int, desc: str, record, total: int | None = None):
+    """Resume `run`, then call `chunk_fn(state) -> (state, metrics)` up to chunk `n_chunks` with a tqdm bar,
+    stopping on a non-finite loss and checkpointing after each chunk; `record(metrics)` is the chunk's
+    history entry. Returns (state, history)."""
+    state, history = run.resume(init_fn)
+    bar = tqdm(range(len(history), n_chunks), initial=len(history), total=total or n_chunks, desc=desc,
+               file=sys.stderr)
+    for c in bar:
+        t0 = time.perf_counter()
+        state, m = chunk_fn(state)
+        m = jax.device_get(m)
+        Run.check_finite(m, c)
+        rec = {"chunk": c + 1, "seconds": time.perf_counter() - t0, **record(m)}
+        history.append(rec)
+        run.save(c + 1, state, history)
+        bar.set_postfix({k: f"{v:.3g}" for k, v in rec.items() if isinstance(v, float) and k != "seconds"})
+    bar.close()
+    return state, history

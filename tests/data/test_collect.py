@@ -30,6 +30,12 @@ def test_shards_hold_chained_trajectories(collected):
     np.testing.assert_allclose(sh["value"], expect, rtol=1e-6)
     assert set(np.unique(sh["steps"])) <= {0, mskills.CONTROL_STEPS}
     assert sh["success"].mean() >= 0.6
+    # the closed form at each observation: the executed skill's value agrees with it where it succeeded
+    b_i, t_i = np.indices(sh["skill"].shape)
+    closed = sh["closed"][b_i, t_i, sh["skill"]]
+    np.testing.assert_allclose(sh["value"][sh["success"]], closed[sh["success"]], rtol=1e-6)
+    cases = np.array([0.0, 1.0, mskills.GAMMA ** 14])
+    assert (np.abs(sh["closed"][..., None] - cases).min(-1) < 1e-5).all()
     # consecutive steps chain: after a successful move of A near B, the state records A near B
     state = sh["state"]
     assert state.shape[-1] == 3 * 10 + 10 + 10 + 3 and (sh["depth"] > 0).all()

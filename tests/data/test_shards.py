@@ -9,7 +9,7 @@ from vfs_jax.data import shards as S
 def _arrays(b=2, l=3, s=4, seed=0):
     r = np.random.default_rng(seed)
     return {"rgb": r.integers(0, 255, (b, l + 1, s, s, 3)), "depth": r.integers(0, 2000, (b, l + 1, s, s)),
-            "state": r.normal(size=(b, l + 1, 5)), "skill": r.integers(0, 90, (b, l)),
+            "state": r.normal(size=(b, l + 1, 5)), "closed": r.choice([0.0, 0.75, 1.0], (b, l + 1, 90)), "skill": r.integers(0, 90, (b, l)),
             "success": r.random((b, l)) < 0.5, "steps": r.choice([0, 14], (b, l)), "value": r.random((b, l))}
 
 

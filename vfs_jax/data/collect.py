@@ -62,7 +62,7 @@ class Collector:
         def observe(s):
             rgb, depth = env.render(s)
             mm = jnp.clip(jnp.round(depth * 1000.0), 0, 65535).astype(jnp.uint16)
-            return rgb, mm, env.observe(s).vector()
+            return rgb, mm, env.observe(s).vector(), mskills.closed_form_values(env.physics, s, cfg.gamma)
 
         def pick(key, s):
             return mskills.random_valid_skill(key, s.present)
@@ -111,8 +111,8 @@ class Collector:
                     rows[name].append(np.asarray(v))
             seq.append(self._observe(states))
             rows = {k: np.stack(v, 1) for k, v in rows.items()}
-            obs = [np.stack([np.asarray(s[j]) for s in seq], 1) for j in range(3)]
-        return {"rgb": obs[0], "depth": obs[1], "state": obs[2], **rows}
+            obs = [np.stack([np.asarray(s[j]) for s in seq], 1) for j in range(4)]
+        return {"rgb": obs[0], "depth": obs[1], "state": obs[2], "closed": obs[3], **rows}
 
     def run(self, folder, progress: bool = True) -> dict:
         """Write shards 0..shards-1 into `folder`, resuming after the last complete one. Refuses a folder

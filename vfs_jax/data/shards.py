@@ -9,6 +9,7 @@ each skill, and the last one after it), so a transition t is (obs[:, t], skill[:
 | `rgb` | uint8 [B, L+1, S, S, 3] | the camera image |
 | `depth` | uint16 [B, L+1, S, S] | depth in millimetres (0: nothing hit) |
 | `state` | float32 [B, L+1, D] | the privileged state (`Obs.vector`: object positions, presence, held, TCP) |
+| `closed` | float32 [B, L+1, 90] | every skill's closed-form value there (`closed_form_values`): 1 and 0 are exact (a held relation ends at once, an absent pair is a no-op: zero-step executions), gamma ** 14 is a guess until a move is run |
 | `skill` | int16 [B, L] | the skill run |
 | `success` | bool [B, L] | it succeeded |
 | `steps` | uint8 [B, L] | its control steps T (0: the relation already held, or a no-op) |
@@ -25,8 +26,8 @@ import zipfile
 
 import numpy as np
 
-KEYS = {"rgb": np.uint8, "depth": np.uint16, "state": np.float32, "skill": np.int16, "success": np.bool_,
-        "steps": np.uint8, "value": np.float32}
+KEYS = {"rgb": np.uint8, "depth": np.uint16, "state": np.float32, "closed": np.float32, "skill": np.int16,
+        "success": np.bool_, "steps": np.uint8, "value": np.float32}
 
 
 class CorruptShard(RuntimeError):
@@ -81,7 +82,7 @@ def transitions(shard: dict) -> dict:
     b, l = shard["skill"].shape
     flat = lambda x: x.reshape(b * l, *x.shape[2:])
     out = {k: flat(shard[k]) for k in ("skill", "success", "steps", "value")}
-    for k in ("rgb", "depth", "state"):
+    for k in ("rgb", "depth", "state", "closed"):
         out[k] = flat(shard[k][:, :-1])
         out[f"next_{k}"] = flat(shard[k][:, 1:])
     return out

@@ -40,7 +40,7 @@ def classify(v, lo, hi):
     return jnp.where(v >= hi, 2, jnp.where(v > lo, 1, 0))
 
 
-def _split(v, y, default: float, min_count: int) -> float:
+def best_split(v, y, default: float, min_count: int) -> float:
     """The cut between values of negatives (y False) and positives (y True) with the fewest errors, at
     the midpoint of sorted values (the middle one of ties); `default` if a side has < min_count."""
     if y.sum() < min_count or (~y).sum() < min_count:
@@ -63,8 +63,8 @@ def fit_thresholds(v_hat, labels, default: tuple[float, float], min_count: int =
     for j in range(v_hat.shape[1]):
         v, c = v_hat[:, j], labels[:, j]
         up, down = c >= 1, c <= 1
-        hi[j] = _split(v[up], c[up] == 2, default[1], min_count)
-        lo[j] = _split(v[down], c[down] == 1, default[0], min_count)
+        hi[j] = best_split(v[up], c[up] == 2, default[1], min_count)
+        lo[j] = best_split(v[down], c[down] == 1, default[0], min_count)
         if lo[j] >= hi[j]:
             lo[j], hi[j] = default
     return lo.astype(np.float32), hi.astype(np.float32)

@@ -1,0 +1,174 @@
+"""Table-top critics: V_o for all 90 MoveANearB skills from the camera, by policy evaluation on skill data.
+
+    python -m experiments.train_manip_critics [--preset smoke|cpu|full] [--task Tabletop-O5]
+        [--input image|state] [--data DIR] [--out DIR] [--results DIR]
+
+Reads the shards of `experiments.collect_manip` (collects them first when the folder is empty), holds the
+last tenth of the shards out (scenes never trained on), trains `ImageCritics` (or the `StateCritics`
+ablation) with `vfs_jax.rl.value_regression`, and writes `<out>/` (orbax checkpoints, config, history;
+rerun to resume) and `<results>/metrics.json` + `calibration.png`. Bars (issue 14), on held-out scenes:
+mean |V_hat - V| <= 0.03 for absent pairs, held relations and skills still to move (executed ones), and
+F1 >= 0.98 for "the relation holds" read as V_hat >= a threshold fitted on training data.
+"""
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.manip import skills as mskills
+from experiments import runinfo
+from vfs_jax.data import shards as S
+from vfs_jax.repr.critics import best_split
+from vfs_jax.repr.image_critics import CameraObs, ImageCritics, StateCritics
+from vfs_jax.rl.value_regression import Dataset, FitConfig, ValueFit, predict, targets
+from vfs_jax.run import Run, run_chunks, write_json
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    fit: FitConfig
+    chunks: int
+    channels: tuple[int, ...] = (32, 64, 64, 128)
+    hidden: int = 256
+
+
+PRESETS = {
+    "smoke": Preset("smoke", FitConfig(batch=8, updates_per_chunk=5), 2, channels=(8, 16), hidden=32),
+    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200), 30),
+    "full": Preset("full", FitConfig(batch=256, updates_per_chunk=500), 40),
+}
+
+
+def load(folder, input_kind: str, shards=None):
+    """(Dataset, arrays for metrics) of the transitions of `shards` (indices) in `folder`."""
+    parts = [S.transitions(S.read_shard(S.shard_path(folder, i))) for i in shards]
+    t = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    target, mask = targets(t["closed"], t["skill"].astype(np.int64), t["value"])
+    image = input_kind == "image"
+    obs = CameraObs(jnp.asarray(t["rgb"]), jnp.asarray(t["depth"])) if image else jnp.asarray(t["state"])
+    return Dataset(obs, jnp.asarray(target), jnp.asarray(mask)), t
+
+
+def metrics(v_hat, t, threshold=None) -> dict:
+    """The bars' numbers: mean |V_hat - V| per case, and the F1 of 'relation holds' at `threshold`
+    (fitted here when None)."""
+    closed, skill = t["closed"], t["skill"].astype(np.int64)
+    absent, held = closed <= 1e-6, closed >= 1 - 1e-6
+    rows = np.arange(len(skill))
+    executed = v_hat[rows, skill]
+    move = ~held[rows, skill] & ~absent[rows, skill]
+    present = ~absent
+    y, v = held[present], v_hat[present]
+    if threshold is None:
+        threshold = best_split(v, y, (1 + mskills.GAMMA ** mskills.CONTROL_STEPS) / 2, 10)
+    pred = v >= threshold
+    tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
+    f1 = 2 * tp / max(2 * tp + fp + fn, 1)
+    return {"transitions": int(len(skill)),
+            "mae_absent": float(np.abs(v_hat[absent]).mean()) if absent.any() else None,
+            "mae_held": float(np.abs(1 - v_hat[held]).mean()) if held.any() else None,
+            "mae_to_move": float(np.abs(executed[move] - t["value"][move]).mean()) if move.any() else None,
+            "n": {"absent": int(absent.sum()), "held": int(held.sum()), "to_move_executed": int(move.sum())},
+            "holds_threshold": float(threshold), "holds_f1": f1, "holds_tp_fp_fn": [tp, fp, fn],
+            "move_failures_in_data": float(1 - t["success"][move].mean()) if move.any() else None}
+
+
+def calibration_png(path, v_hat, t, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    closed, skill = t["closed"], t["skill"].astype(np.int64)
+    rows = np.arange(len(skill))
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.4))
+    for a, (name, sel) in zip(ax[:2], (("absent pair (V = 0)", closed <= 1e-6), ("relation held (V = 1)",
+                                                                                  closed >= 1 - 1e-6)), strict=True):
+        a.hist(v_hat[sel], bins=50, range=(0, 1))
+        a.set_title(name)
+        a.set_xlabel("V_hat")
+    move = (closed[rows, skill] > 1e-6) & (closed[rows, skill] < 1 - 1e-6)
+    jitter = np.random.default_rng(0).normal(0, 0.01, move.sum())
+    ax[2].scatter(t["value"][move] + jitter, v_hat[rows, skill][move], s=3, alpha=0.3)
+    ax[2].plot([0, 1], [0, 1], "k--", lw=0.8)
+    ax[2].set_title("executed moves: V_hat vs return")
+    ax[2].set_xlabel("return gamma^T 1{success} (jittered)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
+    ap.add_argument("--task", default="Tabletop-O5")
+    ap.add_argument("--input", choices=("image", "state"), default="image")
+    ap.add_argument("--data", default=None, help="shard folder (default data/manip/<task>/<preset>)")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--results", default=None)
+    a = ap.parse_args(argv)
+    p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    data = pathlib.Path(a.data or f"data/manip/{a.task}/{p.name}")
+    if S.complete_shards(data) == 0:
+        from experiments import collect_manip
+
+        print(f"no shards in {data}: collecting them (collect_manip --preset {p.name})", file=sys.stderr)
+        collect_manip.main(["--preset", p.name, "--task", a.task, "--out", str(data)])
+    collected = (S.read_manifest(data) or {}).get("config", {}).get("task")
+    if collected != a.task:
+        raise SystemExit(f"{data} holds shards of {collected}, not of --task {a.task}; pass --data")
+    n = S.complete_shards(data)
+    if n < 2:
+        raise SystemExit(f"{data} holds {n} shard(s); at least 2 are needed (one held out)")
+    n_test = max(1, n // 10)
+    sub = a.input if a.input == "image" else "state"
+    out = pathlib.Path(a.out or f"runs/manip_critics/{a.task}/{p.name}") / sub
+    results = pathlib.Path(a.results or (out / "results" if p.name == "smoke" else f"results/manip/critics_{sub}"))
+    critics = (ImageCritics(channels=p.channels, hidden=p.hidden) if a.input == "image" else StateCritics())
+    fit = ValueFit(p.fit, critics)
+    print(f"train_manip_critics preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} {a.task} input={a.input}: "
+          f"{n - n_test} training shards, {n_test} held out, from {data}", file=sys.stderr)
+    t0 = time.perf_counter()
+    train, t_train = load(data, a.input, range(n - n_test))
+    test, t_test = load(data, a.input, range(n - n_test, n))
+    config = {"preset": p.name, "task": a.task, "input": a.input, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
+              "critics": dataclasses.asdict(critics), "data": str(data), "train_shards": n - n_test}
+    run = Run(out, config)
+    init = jax.jit(fit.init)
+    chunk = jax.jit(fit.chunk)
+    state, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(0)), lambda s: chunk(s, train), p.chunks,
+                             f"manip critics ({p.name}, {a.input})",
+                             lambda m: {"loss": float(m["loss"]), "mae": float(m["mae"])})
+    run.close()
+    train_s = sum(h["seconds"] for h in hist)
+    v_train = predict(critics, state.params, train.obs)
+    m_train = metrics(v_train, t_train)
+    v_test = predict(critics, state.params, test.obs)
+    m_test = metrics(v_test, t_test, m_train["holds_threshold"])
+    bars = {"mae_absent": 0.03, "mae_held": 0.03, "mae_to_move": 0.03, "holds_f1": 0.98}
+    met = {k: (m_test[k] <= b if k != "holds_f1" else m_test[k] >= b) if m_test[k] is not None else None
+           for k, b in bars.items()}
+    args = sys.argv[1:] if argv is None else argv
+    payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
+               "command": " ".join(["python -m experiments.train_manip_critics", *args]), "config": config,
+               "wall_s": time.perf_counter() - t0, "train_s": train_s, "train": m_train, "held_out": m_test,
+               "bars": bars, "bars_met": met, "history": hist,
+               "bytes_per_transition": S.bytes_per_transition(S.read_shard(S.shard_path(data, 0)))}
+    results.mkdir(parents=True, exist_ok=True)
+    write_json(results / "metrics.json", payload)
+    calibration_png(results / "calibration.png", v_test, t_test,
+                    f"{a.task} held-out scenes, {a.input} critics, preset {p.name}")
+    print(f"held out: {m_test}; bars met: {met} -> {results}", file=sys.stderr)
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""Table-top critic regression: targets from zero-step outcomes, fitting a fixed dataset, the NaN guard."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vfs_jax.repr.image_critics import CameraObs, ImageCritics, StateCritics
+from vfs_jax.rl.value_regression import Dataset, FitConfig, ValueFit, predict, targets
+
+
+def test_targets_hand_case():
+    g14 = 0.98 ** 14
+    closed = np.array([[1.0, g14, 0.0, g14], [0.0, g14, g14, 1.0]], np.float32)
+    skill = np.array([1, 3])
+    value = np.array([g14, 1.0], np.float32)  # row 1 executed a held skill
+    t, m = targets(closed, skill, value)
+    np.testing.assert_array_equal(m, [[True, True, True, False], [True, False, False, True]])
+    np.testing.assert_allclose(t[m], [1.0, g14, 0.0, 0.0, 1.0], rtol=1e-6)
+
+
+def _state_data(n=64, d=53, k=90, seed=0):
+    r = np.random.default_rng(seed)
+    x = r.normal(size=(n, d)).astype(np.float32)
+    # a learnable rule: output j is 1, 0.754 or 0 by the sign pattern of two inputs
+    a, b = x[:, :k % d + 1][:, :1], x[:, 1:2]
+    closed = np.where(a > 0.5, 1.0, np.where(b > 0, 0.98 ** 14, 0.0)) * np.ones((1, k), np.float32)
+    skill = r.integers(0, k, n)
+    value = closed[np.arange(n), skill]
+    t, m = targets(closed.astype(np.float32), skill, value)
+    return Dataset(jnp.asarray(x), jnp.asarray(t), jnp.asarray(m)), t, m
+
+
+def test_state_critics_fit_a_small_fixed_dataset():
+    data, t, m = _state_data()
+    fit = ValueFit(FitConfig(batch=32, updates_per_chunk=100, lr=3e-3), StateCritics(hidden=(64,)))
+    fs = jax.jit(fit.init)(jax.random.PRNGKey(0))
+    chunk = jax.jit(fit.chunk)
+    fs, m0 = chunk(fs, data)
+    for _ in range(5):
+        fs, ms = chunk(fs, data)
+    assert float(ms["loss"]) < 0.5 * float(m0["loss"])
+    v = predict(fit.critics, fs.params, data.obs, batch=16)
+    assert np.abs(v - t)[m].mean() < 0.05 and int(ms["nan_step"]) == -1
+
+
+def test_image_critics_shapes_and_range():
+    critics = ImageCritics(channels=(4, 8), hidden=16)
+    params = critics.init(jax.random.PRNGKey(1))
+    obs = CameraObs(jnp.zeros((2, 3, 64, 64, 3), jnp.uint8), jnp.full((2, 3, 64, 64), 900, jnp.uint16))
+    v = critics(params, obs)
+    chex.assert_shape(v, (2, 3, 90))
+    assert bool(((v >= 0) & (v <= 1)).all())
+
+
+def test_a_nan_target_is_reported_and_not_trained_on():
+    data, _, _ = _state_data(n=16)
+    data = data.replace(target=data.target.at[:].set(jnp.nan))
+    fit = ValueFit(FitConfig(batch=8, updates_per_chunk=3), StateCritics(hidden=(8,)))
+    fs = fit.init(jax.random.PRNGKey(0))
+    out, ms = jax.jit(fit.chunk)(fs, data)
+    assert int(ms["nan_step"]) == 0
+    chex.assert_trees_all_close(out.params, fs.params)

@@ -1,0 +1,114 @@
+"""Policy evaluation of the table-top skills on collected data: V_o(s) by masked regression (issue 14).
+
+Each transition (obs, o, obs') of the skill data gives the executed skill's exact value gamma ** T *
+1{success} (execution is deterministic). Two kinds of skills need no physics to be evaluated: one whose
+relation already holds ends at once as a success (V = 1) and one whose A or B is absent is a no-op (V =
+0); the collector stores these zero-step outcomes (`closed` in the shards, 1 or 0 exactly). So every
+observation has exact targets for its held and absent skills and one executed skill; all other outputs
+are masked. The loss is the cross-entropy of the sigmoid outputs against these soft targets. The
+trainer follows the PureJaxRL shape: `init(key) -> FitState`, `chunk(state, data) -> (state, metrics)`.
+"""
+
+import functools
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from vfs_jax.rl import guard
+
+
+def targets(closed: np.ndarray, skill: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(target f32[n, k], mask bool[n, k]) of n transitions: the zero-step outcomes (closed form 1 or 0,
+    exact) of every skill, and the executed skill's observed value."""
+    exact = (closed >= 1.0 - 1e-6) | (closed <= 1e-6)
+    target = np.where(exact, closed, 0.0).astype(np.float32)
+    mask = exact.copy()
+    rows = np.arange(len(skill))
+    target[rows, skill] = value
+    mask[rows, skill] = True
+    return target, mask
+
+
+@struct.dataclass
+class Dataset:
+    obs: object  # the critics' input, leading axis n (a CameraObs or a state array)
+    target: jax.Array  # f32[n, k]
+    mask: jax.Array  # bool[n, k]
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    batch: int = 64
+    updates_per_chunk: int = 100
+    lr: float = 1e-3
+    max_grad_norm: float = 1.0
+
+    def __post_init__(self):
+        for name in ("batch", "updates_per_chunk"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"FitConfig.{name} must be a positive int, got {v!r}")
+        if self.lr <= 0 or self.max_grad_norm <= 0:
+            raise ValueError(f"FitConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
+
+
+@struct.dataclass
+class FitState:
+    params: dict
+    opt_state: optax.OptState
+    key: jax.Array
+    updates: jax.Array
+    nan_step: jax.Array
+
+
+@dataclass(frozen=True)
+class ValueFit:
+    cfg: FitConfig
+    critics: object  # an Embed with `logits(params, obs)` (ImageCritics, StateCritics)
+
+    def _tx(self):
+        return optax.chain(optax.clip_by_global_norm(self.cfg.max_grad_norm), optax.adam(self.cfg.lr))
+
+    def init(self, key) -> FitState:
+        k_net, key = jax.random.split(key)
+        params = self.critics.init(k_net)
+        return FitState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
+
+    def loss(self, params, obs, target, mask):
+        """Masked cross-entropy (soft targets) and the masked mean |V_hat - target|."""
+        logit = self.critics.logits(params, obs)
+        m = mask.astype(jnp.float32)
+        ce = (optax.sigmoid_binary_cross_entropy(logit, target) * m).sum() / jnp.maximum(m.sum(), 1.0)
+        mae = (jnp.abs(jax.nn.sigmoid(logit) - target) * m).sum() / jnp.maximum(m.sum(), 1.0)
+        return ce, mae
+
+    def update(self, fs: FitState, data: Dataset):
+        key, k = jax.random.split(fs.key)
+        idx = jax.random.randint(k, (self.cfg.batch,), 0, data.target.shape[0])
+        obs = jax.tree.map(lambda x: x[idx], data.obs)
+        (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(fs.params, obs, data.target[idx],
+                                                                         data.mask[idx])
+        ok = guard.finite(loss, grads)
+        upd, opt = self._tx().update(grads, fs.opt_state, fs.params)
+        keep = functools.partial(guard.keep, ok)
+        fs = fs.replace(params=keep(optax.apply_updates(fs.params, upd), fs.params), opt_state=keep(opt, fs.opt_state),
+                        key=key, updates=fs.updates + 1,
+                        nan_step=jnp.where((fs.nan_step < 0) & ~ok, fs.updates, fs.nan_step))
+        return fs, {"loss": loss, "mae": mae}
+
+    def chunk(self, fs: FitState, data: Dataset):
+        fs, ms = jax.lax.scan(lambda s, _: self.update(s, data), fs, None, length=self.cfg.updates_per_chunk)
+        return fs, {"loss": ms["loss"].mean(), "mae": ms["mae"].mean(), "nan_step": fs.nan_step,
+                    "updates": fs.updates}
+
+
+def predict(critics, params, obs, batch: int = 256) -> np.ndarray:
+    """f32[n, k]: the critics' values over a dataset's observations, `batch` at a time."""
+    fn = jax.jit(critics.__call__)
+    n = jax.tree.leaves(obs)[0].shape[0]
+    return np.concatenate([np.asarray(fn(params, jax.tree.map(lambda x: x[i:i + batch], obs)))
+                           for i in range(0, n, batch)])
