@@ -13,6 +13,7 @@ F1 >= 0.98 for "the relation holds" read as V_hat >= a threshold fitted on train
 
 import argparse
 import dataclasses
+import functools
 import pathlib
 import sys
 import time
@@ -35,14 +36,14 @@ class Preset:
     name: str
     fit: FitConfig
     chunks: int
-    channels: tuple[int, ...] = (32, 64, 64, 128)
-    hidden: int = 256
+    channels: tuple[int, ...] = (16, 32, 32)
+    hidden: int = 64
 
 
 PRESETS = {
-    "smoke": Preset("smoke", FitConfig(batch=8, updates_per_chunk=5), 2, channels=(8, 16), hidden=32),
-    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200), 30),
-    "full": Preset("full", FitConfig(batch=256, updates_per_chunk=500), 40),
+    "smoke": Preset("smoke", FitConfig(batch=8, updates_per_chunk=5), 2, channels=(8, 8), hidden=16),
+    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200), 30, channels=(16, 32, 32), hidden=64),
+    "full": Preset("full", FitConfig(batch=256, updates_per_chunk=500), 40, channels=(32, 64, 64), hidden=128),
 }
 
 
@@ -143,8 +144,8 @@ def main(argv=None):
               "critics": dataclasses.asdict(critics), "data": str(data), "train_shards": n - n_test}
     run = Run(out, config)
     init = jax.jit(fit.init)
-    chunk = jax.jit(fit.chunk)
-    state, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(0)), lambda s: chunk(s, train), p.chunks,
+    chunk = functools.partial(jax.jit(fit.chunk), data=train)
+    state, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(0)), chunk, p.chunks,
                              f"manip critics ({p.name}, {a.input})",
                              lambda m: {"loss": float(m["loss"]), "mae": float(m["mae"])})
     run.close()

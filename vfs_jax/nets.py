@@ -141,6 +141,29 @@ def reach(p, pose, gamma, counts: tuple[int, ...], tol: float | None = None):
     return out
 
 
+class Conv3x3(nn.Module):
+    """A 3x3 "SAME" convolution over [..., W, H, C] (stride 1 or 2) written as nine shifted matrix
+    products: the same parameters (`kernel` [3, 3, C, F], `bias` [F]) and outputs as
+    `nn.Conv(F, (3, 3), strides, padding="SAME")` (tested). Why: on XLA:CPU (jax 0.10.2) a convolution's
+    gradient inside `lax.scan`, where every training chunk runs, was 17x slower than outside it (3.9 s
+    against 0.22 s on [256, 25, 25, 16], measured 2026-12-16); matrix products have no such slow path."""
+
+    features: int
+    strides: int = 1
+
+    @nn.compact
+    def __call__(self, x):
+        k = self.param("kernel", nn.initializers.lecun_normal(), (3, 3, x.shape[-1], self.features))
+        b = self.param("bias", nn.initializers.zeros, (self.features,))
+        s = self.strides
+        size = x.shape[-3:-1]
+        out = [-(-n // s) for n in size]  # SAME: ceil(n / s)
+        pads = [max((o - 1) * s + 3 - n, 0) for o, n in zip(out, size, strict=True)]
+        pad = jnp.pad(x, [(0, 0)] * (x.ndim - 3) + [(q // 2, q - q // 2) for q in pads] + [(0, 0)])
+        win = lambda i, j: pad[..., i:i + s * (out[0] - 1) + 1:s, j:j + s * (out[1] - 1) + 1:s, :]
+        return sum(win(i, j) @ k[i, j] for i in range(3) for j in range(3)) + b
+
+
 class PoseMaps(nn.Module):
     """Per-pose logits (achieved, launch, passable) for `n_heads` skill heads, or for one skill given by
     `skill` (an embedding of the skill id, when `n_cond` > 0). Input: a padded, agent-blanked image."""
@@ -158,7 +181,7 @@ class PoseMaps(nn.Module):
         t, col, st = (image[..., i].astype(jnp.int32) for i in range(3))
         e = (nn.Embed(N_TYPES, f, name="type")(t) + nn.Embed(C.NUM_COLORS, f, name="colour")(col)
              + nn.Embed(N_STATES, f, name="state")(st))
-        h = nn.relu(nn.Conv(f, (3, 3), padding="SAME", name="conv")(e))
+        h = nn.relu(Conv3x3(f, name="conv")(e))
         h = jnp.concatenate([e, h], axis=-1)
         carry = (nn.Embed(N_TYPES, self.hidden, name="carry_type")(carrying[..., 0].astype(jnp.int32))
                  + nn.Embed(C.NUM_COLORS, self.hidden, name="carry_colour")(carrying[..., 1].astype(jnp.int32)))

@@ -1,5 +1,6 @@
 """Learned critics: an Embed over observations that can fit the exact values of a state set."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -139,3 +140,18 @@ def test_end_poses_face_the_skills_targets():
             assert grid[i, fx[i, j] + dx, fy[i, j] + dy, 0] == obj, (name, i)
             checked[name] = checked.get(name, 0) + 1
     assert checked.get("GoTo(goal)", 0) >= 1 and sum(checked.values()) >= 10, checked
+
+
+def test_conv3x3_equals_flax_conv():
+    """`nets.Conv3x3` (shifted matrix products, fast gradients inside lax.scan on XLA:CPU) has nn.Conv's
+    parameters and outputs, stride 1 and 2, odd and even sizes."""
+    import flax.linen as nn
+
+    from vfs_jax.nets import Conv3x3
+
+    for shape, stride in (((3, 25, 25, 5), 1), ((2, 64, 64, 4), 2), ((2, 7, 7, 3), 2), ((4, 6, 5, 2), 1)):
+        x = jax.random.normal(jax.random.PRNGKey(1), shape)
+        ref, mine = nn.Conv(6, (3, 3), strides=stride, padding="SAME"), Conv3x3(6, strides=stride)
+        p = ref.init(jax.random.PRNGKey(0), x)
+        chex.assert_trees_all_equal_shapes(p, mine.init(jax.random.PRNGKey(0), x))
+        chex.assert_trees_all_close(mine.apply(p, x), ref.apply(p, x), atol=1e-5)

@@ -15,8 +15,11 @@ def test_targets_hand_case():
     skill = np.array([1, 3])
     value = np.array([g14, 1.0], np.float32)  # row 1 executed a held skill
     t, m = targets(closed, skill, value)
-    np.testing.assert_array_equal(m, [[True, True, True, False], [True, False, False, True]])
-    np.testing.assert_allclose(t[m], [1.0, g14, 0.0, 0.0, 1.0], rtol=1e-6)
+    known = m > 0
+    np.testing.assert_array_equal(known, [[True, True, True, False], [True, False, False, True]])
+    np.testing.assert_allclose(t[known], [1.0, g14, 0.0, 0.0, 1.0], rtol=1e-6)
+    # three cases weigh the same: absent (2 entries), held and not executed (1), executed (2); 5 in all
+    np.testing.assert_allclose(m[known], [5 / 3, 5 / 6, 5 / 6, 5 / 6, 5 / 6], rtol=1e-6)
 
 
 def _state_data(n=64, d=53, k=90, seed=0):
@@ -41,7 +44,7 @@ def test_state_critics_fit_a_small_fixed_dataset():
         fs, ms = chunk(fs, data)
     assert float(ms["loss"]) < 0.5 * float(m0["loss"])
     v = predict(fit.critics, fs.params, data.obs, batch=16)
-    assert np.abs(v - t)[m].mean() < 0.05 and int(ms["nan_step"]) == -1
+    assert np.abs(v - t)[m > 0].mean() < 0.05 and int(ms["nan_step"]) == -1
 
 
 def test_image_critics_shapes_and_range():
@@ -61,3 +64,4 @@ def test_a_nan_target_is_reported_and_not_trained_on():
     out, ms = jax.jit(fit.chunk)(fs, data)
     assert int(ms["nan_step"]) == 0
     chex.assert_trees_all_close(out.params, fs.params)
+

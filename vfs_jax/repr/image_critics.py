@@ -1,10 +1,13 @@
 """Table-top critics from the camera: V_o(s) for all 90 MoveANearB skills from one RGB-D image (paper §6).
 
 `ImageCritics` is an `Embed` over `CameraObs` (the collector's and the planner's image: `Env.render`,
-rgb uint8 and depth in millimetres), returning f32[..., 90] in [0, 1]: a small flax CNN (stride-2 3x3
-convolutions, a dense layer, 90 sigmoid outputs). `StateCritics` is the ablation that reads the
+rgb uint8 and depth in millimetres), returning f32[..., 90] in [0, 1]: a small flax CNN with 90 sigmoid
+outputs, read out by per-object keypoints and a pair MLP (`head="keypoints"`), or by a dense layer over
+the feature map (`head="dense"`; on 32k training transitions it fit the training scenes and not the
+held-out ones: held-relation error 0.17 train, 0.33 held out). `StateCritics` is the ablation that reads the
 privileged state vector (`Obs.vector`) instead. Both are trained by policy evaluation on the skill
-data (`vfs_jax.rl.value_regression`).
+data (`vfs_jax.rl.value_regression`). The convolutions are `nets.Conv3x3` (matrix products: XLA:CPU
+runs a convolution's gradient inside a training `lax.scan` ~17x slower).
 """
 
 from dataclasses import dataclass
@@ -14,6 +17,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from vfs_jax.nets import Conv3x3
 from vfs_jax.repr.base import over_leading, zero_loss
 
 N_SKILLS = 90
@@ -33,9 +37,48 @@ class _CNN(nn.Module):
     @nn.compact
     def __call__(self, x):
         for c in self.channels:
-            x = nn.relu(nn.Conv(c, (3, 3), strides=2)(x))
+            x = nn.relu(Conv3x3(c, strides=2)(x))
         x = nn.relu(nn.Dense(self.hidden)(x.reshape(-1)))
         return nn.Dense(self.out)(x)
+
+
+class _Keypoints(nn.Module):
+    """Object-centric head: per-object spatial-softmax keypoints (Levine et al. 2016) and presence from
+    the 16x16 feature map of a CNN, then one small MLP shared by all 90 ordered pairs (A, B) over the two
+    keypoints' offset and distance, both presences and learned object embeddings (which carry the
+    objects' sizes). Whether A is near B is a function of where the two are, so this head generalises
+    from fewer scenes than a dense layer over the whole map."""
+
+    channels: tuple[int, ...]
+    hidden: int
+    n_objects: int = 10
+
+    @nn.compact
+    def __call__(self, x):
+        for i, c in enumerate(self.channels):
+            x = nn.relu(Conv3x3(c, strides=2 if i < 2 else 1)(x))  # 64x64 -> 16x16 maps
+        w, h, _ = x.shape
+        logit = nn.Dense(self.n_objects, name="where")(x).reshape(w * h, self.n_objects)
+        att = jax.nn.softmax(logit, axis=0)
+        gx, gy = jnp.meshgrid(jnp.linspace(-1, 1, w), jnp.linspace(-1, 1, h), indexing="ij")
+        pos = att.T @ jnp.stack([gx.reshape(-1), gy.reshape(-1)], -1)  # [n, 2]
+        feat = att.T @ x.reshape(w * h, -1)  # [n, C]: the features where each object is
+        present = nn.Dense(1, name="present")(jnp.concatenate([feat, logit.max(0)[:, None]], -1))  # [n, 1]
+        a, b = _pairs(self.n_objects)
+        emb = nn.Embed(self.n_objects, 8, name="object")(jnp.arange(self.n_objects))
+        d = pos[a] - pos[b]
+        z = jnp.concatenate([d, jnp.linalg.norm(d, axis=-1, keepdims=True) * 4.0, present[a], present[b],
+                             emb[a], emb[b]], -1)
+        z = nn.relu(nn.Dense(self.hidden, name="pair0")(z))
+        z = nn.relu(nn.Dense(self.hidden, name="pair1")(z))
+        return nn.Dense(1, name="value")(z)[:, 0]  # [90] logits, skill order (A major)
+
+
+def _pairs(n: int):
+    """(A, B) index arrays of the n * (n - 1) ordered pairs in skill order (skill = (n - 1) * A + j)."""
+    a = [i for i in range(n) for j in range(n) if j != i]
+    b = [j for i in range(n) for j in range(n) if j != i]
+    return jnp.asarray(a), jnp.asarray(b)
 
 
 class _MLP(nn.Module):
@@ -61,10 +104,17 @@ class ImageCritics:
     image_size: int = 64
     channels: tuple[int, ...] = (32, 64, 64, 128)
     hidden: int = 256
+    head: str = "keypoints"  # "keypoints" (object-centric, the default) or "dense" (a dense layer over the map)
     dim: int = N_SKILLS
+
+    def __post_init__(self):
+        if self.head not in ("keypoints", "dense"):
+            raise ValueError(f"ImageCritics.head must be 'keypoints' or 'dense', got {self.head!r}")
 
     @property
     def module(self):
+        if self.head == "keypoints":
+            return _Keypoints(self.channels, self.hidden)
         return _CNN(self.channels, self.hidden, self.dim)
 
     def init(self, key):

@@ -22,22 +22,30 @@ from vfs_jax.rl import guard
 
 
 def targets(closed: np.ndarray, skill: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(target f32[n, k], mask bool[n, k]) of n transitions: the zero-step outcomes (closed form 1 or 0,
-    exact) of every skill, and the executed skill's observed value."""
-    exact = (closed >= 1.0 - 1e-6) | (closed <= 1e-6)
-    target = np.where(exact, closed, 0.0).astype(np.float32)
-    mask = exact.copy()
+    """(target f32[n, k], weight f32[n, k]) of n transitions: the zero-step outcomes (closed form 1 or 0,
+    exact) of every skill, and the executed skill's observed value; weight 0 elsewhere. The three cases
+    (absent pairs, held relations, executed moves) weigh the same in all: absent pairs are ~90% of the
+    known targets and executed moves ~1%, so an unweighted loss learned little but "absent"."""
+    absent, held = closed <= 1e-6, closed >= 1.0 - 1e-6
+    target = np.where(held, 1.0, 0.0).astype(np.float32)
     rows = np.arange(len(skill))
     target[rows, skill] = value
-    mask[rows, skill] = True
-    return target, mask
+    executed = np.zeros_like(held)
+    executed[rows, skill] = True
+    cases = [absent & ~executed, held & ~executed, executed]
+    total = sum(c.sum() for c in cases)
+    weight = np.zeros(closed.shape, np.float32)
+    for c in cases:
+        if c.any():
+            weight[c] = total / (len(cases) * c.sum())
+    return target, weight
 
 
 @struct.dataclass
 class Dataset:
     obs: object  # the critics' input, leading axis n (a CameraObs or a state array)
     target: jax.Array  # f32[n, k]
-    mask: jax.Array  # bool[n, k]
+    mask: jax.Array  # f32[n, k]: each target's weight (0: unknown)
 
 
 @dataclass(frozen=True)
@@ -79,7 +87,7 @@ class ValueFit:
         return FitState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
 
     def loss(self, params, obs, target, mask):
-        """Masked cross-entropy (soft targets) and the masked mean |V_hat - target|."""
+        """Weighted cross-entropy (soft targets) and the weighted mean |V_hat - target|."""
         logit = self.critics.logits(params, obs)
         m = mask.astype(jnp.float32)
         ce = (optax.sigmoid_binary_cross_entropy(logit, target) * m).sum() / jnp.maximum(m.sum(), 1.0)
@@ -101,9 +109,12 @@ class ValueFit:
         return fs, {"loss": loss, "mae": mae}
 
     def chunk(self, fs: FitState, data: Dataset):
+        """`updates_per_chunk` updates in one `lax.scan` (jit it; the path on accelerators)."""
         fs, ms = jax.lax.scan(lambda s, _: self.update(s, data), fs, None, length=self.cfg.updates_per_chunk)
-        return fs, {"loss": ms["loss"].mean(), "mae": ms["mae"].mean(), "nan_step": fs.nan_step,
-                    "updates": fs.updates}
+        return fs, self._summary(fs, ms)
+
+    def _summary(self, fs, ms):
+        return {"loss": ms["loss"].mean(), "mae": ms["mae"].mean(), "nan_step": fs.nan_step, "updates": fs.updates}
 
 
 def predict(critics, params, obs, batch: int = 256) -> np.ndarray:
