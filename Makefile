@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint train-skills train-maze bench-maze bench-skills bench-manip manip-skills manip-gif clean
+.PHONY: setup test test-slow lint train-skills train-maze collect-manip train-manip-critics bench-maze bench-skills bench-manip bench-manip-skills manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -36,6 +36,13 @@ train-skills: $(STAMP)
 train-maze: $(STAMP)
 	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),)
 
+# Table-top skill-transition shards (C MuJoCo on a CPU host, MJX on a GPU) and the critics from the camera
+collect-manip: $(STAMP)
+	$(BIN)/python -m experiments.collect_manip $(if $(PRESET),--preset $(PRESET),)
+
+train-manip-critics: $(STAMP)
+	$(BIN)/python -m experiments.train_manip_critics $(if $(PRESET),--preset $(PRESET),)
+
 bench-skills: $(STAMP)
 	$(BIN)/python -m experiments.bench_skills --envs MultiRoom-N6,KeyCorridor-S6R3 --batches 1,1024,16384 --modes while,scan --json docs/bench_skills_cpu.json
 
@@ -44,6 +51,9 @@ bench-maze: $(BENCH_STAMP)
 
 bench-manip: $(STAMP)
 	$(BIN)/python -m experiments.bench_manip --batches 1024,8192 --skill-batches 1024 --control-steps 1 --json docs/bench_manip_cpu.json
+
+bench-manip-skills: $(STAMP)
+	$(BIN)/python -m experiments.bench_manip_skills --task Tabletop-O10 --batch 64 --mjx-batch 32 --json docs/bench_manip_skills_cpu.json
 
 manip-skills: $(STAMP)
 	$(BIN)/python -m experiments.manip_skills --episodes 1000 --batch 250 --json docs/manip_skills_cpu.json
