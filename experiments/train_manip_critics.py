@@ -49,12 +49,12 @@ PRESETS = {
 
 def load(folder, input_kind: str, shards=None):
     """(Dataset, arrays for metrics) of the transitions of `shards` (indices) in `folder`."""
-    parts = [S.transitions(S.read_shard(S.shard_path(folder, i))) for i in shards]
+    parts = [S.transitions(S.read_shard(S.shard_path(folder, i)), after=False) for i in shards]  # V reads obs only
     t = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    target, mask = targets(t["closed"], t["skill"].astype(np.int64), t["value"])
+    target, weight = targets(t["closed"], t["skill"].astype(np.int64), t["value"])
     image = input_kind == "image"
     obs = CameraObs(jnp.asarray(t["rgb"]), jnp.asarray(t["depth"])) if image else jnp.asarray(t["state"])
-    return Dataset(obs, jnp.asarray(target), jnp.asarray(mask)), t
+    return Dataset(obs, jnp.asarray(target), jnp.asarray(weight)), t
 
 
 def metrics(v_hat, t, threshold=None) -> dict:

@@ -76,15 +76,16 @@ def complete_shards(folder) -> int:
     return n
 
 
-def transitions(shard: dict) -> dict:
-    """A shard's transitions flattened to [B * L, ...]: obs (rgb, depth, state) before and after, skill,
-    success, steps, value."""
+def transitions(shard: dict, after: bool = True) -> dict:
+    """A shard's transitions flattened to [B * L, ...]: obs (rgb, depth, state, closed) before and (with
+    `after`) after as `next_*`, skill, success, steps, value."""
     b, l = shard["skill"].shape
     flat = lambda x: x.reshape(b * l, *x.shape[2:])
     out = {k: flat(shard[k]) for k in ("skill", "success", "steps", "value")}
     for k in ("rgb", "depth", "state", "closed"):
         out[k] = flat(shard[k][:, :-1])
-        out[f"next_{k}"] = flat(shard[k][:, 1:])
+        if after:
+            out[f"next_{k}"] = flat(shard[k][:, 1:])
     return out
 
 

@@ -45,7 +45,7 @@ def targets(closed: np.ndarray, skill: np.ndarray, value: np.ndarray) -> tuple[n
 class Dataset:
     obs: object  # the critics' input, leading axis n (a CameraObs or a state array)
     target: jax.Array  # f32[n, k]
-    mask: jax.Array  # f32[n, k]: each target's weight (0: unknown)
+    weight: jax.Array  # f32[n, k]: each target's weight (0: unknown)
 
 
 @dataclass(frozen=True)
@@ -86,10 +86,10 @@ class ValueFit:
         params = self.critics.init(k_net)
         return FitState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
 
-    def loss(self, params, obs, target, mask):
+    def loss(self, params, obs, target, weight):
         """Weighted cross-entropy (soft targets) and the weighted mean |V_hat - target|."""
         logit = self.critics.logits(params, obs)
-        m = mask.astype(jnp.float32)
+        m = weight.astype(jnp.float32)
         ce = (optax.sigmoid_binary_cross_entropy(logit, target) * m).sum() / jnp.maximum(m.sum(), 1.0)
         mae = (jnp.abs(jax.nn.sigmoid(logit) - target) * m).sum() / jnp.maximum(m.sum(), 1.0)
         return ce, mae
@@ -99,7 +99,7 @@ class ValueFit:
         idx = jax.random.randint(k, (self.cfg.batch,), 0, data.target.shape[0])
         obs = jax.tree.map(lambda x: x[idx], data.obs)
         (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(fs.params, obs, data.target[idx],
-                                                                         data.mask[idx])
+                                                                         data.weight[idx])
         ok = guard.finite(loss, grads)
         upd, opt = self._tx().update(grads, fs.opt_state, fs.params)
         keep = functools.partial(guard.keep, ok)
@@ -117,9 +117,14 @@ class ValueFit:
         return {"loss": ms["loss"].mean(), "mae": ms["mae"].mean(), "nan_step": fs.nan_step, "updates": fs.updates}
 
 
+@functools.lru_cache(maxsize=None)
+def _embed(critics):
+    return jax.jit(critics.__call__)
+
+
 def predict(critics, params, obs, batch: int = 256) -> np.ndarray:
     """f32[n, k]: the critics' values over a dataset's observations, `batch` at a time."""
-    fn = jax.jit(critics.__call__)
+    fn = _embed(critics)
     n = jax.tree.leaves(obs)[0].shape[0]
     return np.concatenate([np.asarray(fn(params, jax.tree.map(lambda x: x[i:i + batch], obs)))
                            for i in range(0, n, batch)])
