@@ -7,6 +7,7 @@ stops with an error that names it (`vfs_jax.run.Run.check_finite`).
 
 import jax
 import jax.numpy as jnp
+import optax
 
 
 def finite(loss, grads) -> jax.Array:
@@ -17,3 +18,12 @@ def finite(loss, grads) -> jax.Array:
 def keep(ok, new, old):
     """`new` where `ok`, else `old`, leaf by leaf."""
     return jax.tree.map(lambda n, o: jnp.where(ok, n, o), new, old)
+
+
+def apply(tx, params, opt_state, grads, loss, updates, nan_step):
+    """One optax step that is skipped when the loss or a gradient is not finite: (params, opt_state,
+    nan_step), nan_step set to `updates` at the first skipped step (it stays -1 while all are finite)."""
+    ok = finite(loss, grads)
+    upd, opt = tx.update(grads, opt_state, params)
+    params = keep(ok, optax.apply_updates(params, upd), params)
+    return params, keep(ok, opt, opt_state), jnp.where((nan_step < 0) & ~ok, updates, nan_step)

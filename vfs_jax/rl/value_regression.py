@@ -100,12 +100,8 @@ class ValueFit:
         obs = jax.tree.map(lambda x: x[idx], data.obs)
         (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(fs.params, obs, data.target[idx],
                                                                          data.weight[idx])
-        ok = guard.finite(loss, grads)
-        upd, opt = self._tx().update(grads, fs.opt_state, fs.params)
-        keep = functools.partial(guard.keep, ok)
-        fs = fs.replace(params=keep(optax.apply_updates(fs.params, upd), fs.params), opt_state=keep(opt, fs.opt_state),
-                        key=key, updates=fs.updates + 1,
-                        nan_step=jnp.where((fs.nan_step < 0) & ~ok, fs.updates, fs.nan_step))
+        params, opt, nan = guard.apply(self._tx(), fs.params, fs.opt_state, grads, loss, fs.updates, fs.nan_step)
+        fs = fs.replace(params=params, opt_state=opt, key=key, updates=fs.updates + 1, nan_step=nan)
         return fs, {"loss": loss, "mae": mae}
 
     def chunk(self, fs: FitState, data: Dataset):

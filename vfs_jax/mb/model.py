@@ -1,0 +1,175 @@
+"""One-step models for model-based planning over skills (paper §6, App. A.2): x' = f(x, o).
+
+Every model maps a representation x (any fixed shape) and a skill id o to the predicted x after running
+o, so one planner (`vfs_jax.mb.planners`) serves all of them:
+- `VectorModel`: an MLP over [x, one-hot(o)] with 3 hidden layers of 500 ReLU units (the paper's VFS
+  model), predicting the change x' - x (a held relation or an absent pair leaves x unchanged, so the
+  residual form starts at the right answer for most skills). Used for Z (VFS) and for the simulator
+  state (the Oracle State row).
+- `ImageModel`: the raw-image baseline: a small CNN encoder + 2 FC layers over a reduced-resolution image,
+  predicting the next image at the same resolution (the paper uses MobileNetV2; predicting its own latent
+  would collapse). Rolled out by feeding its predictions back.
+Trained by regression (`ModelFit`, Adam, the PureJaxRL shape: `init(key)`, `chunk(state, data)`).
+"""
+
+from dataclasses import dataclass
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from vfs_jax.nets import Conv3x3
+from vfs_jax.rl import guard
+
+
+class _MLP(nn.Module):
+    hidden: tuple[int, ...]
+    out: int
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        return nn.Dense(self.out)(x)
+
+
+@dataclass(frozen=True)
+class VectorModel:
+    """f(x, o) = x + MLP([x, one_hot(o)]) over x f32[..., dim] (any leading dims shared by x and o)."""
+
+    dim: int
+    n_skills: int = 90
+    hidden: tuple[int, ...] = (500, 500, 500)
+
+    def __post_init__(self):
+        if not isinstance(self.dim, int) or self.dim < 1 or not isinstance(self.n_skills, int) or self.n_skills < 1:
+            raise ValueError(f"VectorModel: dim and n_skills must be positive ints, got {self.dim}, {self.n_skills}")
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (self.dim,)
+
+    def init(self, key):
+        return _MLP(self.hidden, self.dim).init(key, jnp.zeros((self.dim + self.n_skills,)))
+
+    def __call__(self, params, x, o):
+        inp = jnp.concatenate([x, jax.nn.one_hot(o, self.n_skills, dtype=x.dtype)], -1)
+        return x + _MLP(self.hidden, self.dim).apply(params, inp)
+
+
+class _ImageNet(nn.Module):
+    channels: tuple[int, ...]
+    hidden: int
+    n_skills: int
+
+    @nn.compact
+    def __call__(self, img, o):
+        h, w, c = img.shape
+        x = img
+        for ch in self.channels:
+            x = nn.relu(Conv3x3(ch, strides=2)(x))
+        x = jnp.concatenate([x.reshape(-1), jax.nn.one_hot(o, self.n_skills)], -1)
+        x = nn.relu(nn.Dense(self.hidden)(x))
+        return img + nn.Dense(h * w * c)(x).reshape(h, w, c)
+
+
+@dataclass(frozen=True)
+class ImageModel:
+    """f(img, o): the next image f32[S, S, C] from the image and the skill (CNN encoder + 2 FC)."""
+
+    size: int = 16
+    channels_in: int = 4
+    n_skills: int = 90
+    channels: tuple[int, ...] = (32, 64)
+    hidden: int = 512
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (self.size, self.size, self.channels_in)
+
+    @property
+    def _net(self):
+        return _ImageNet(self.channels, self.hidden, self.n_skills)
+
+    def init(self, key):
+        return self._net.init(key, jnp.zeros(self.shape), jnp.int32(0))
+
+    def __call__(self, params, x, o):
+        lead = o.shape
+        flat_x = x.reshape((-1,) + self.shape)
+        out = jax.vmap(lambda a, b: self._net.apply(params, a, b))(flat_x, o.reshape(-1))
+        return out.reshape(lead + self.shape)
+
+
+@struct.dataclass
+class Transitions:
+    x: jax.Array  # f32[n, *shape]
+    o: jax.Array  # int32[n]
+    x_next: jax.Array  # f32[n, *shape]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    batch: int = 256
+    updates_per_chunk: int = 200
+    lr: float = 1e-3  # Adam (paper)
+    max_grad_norm: float = 10.0
+
+    def __post_init__(self):
+        for name in ("batch", "updates_per_chunk"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"ModelConfig.{name} must be a positive int, got {v!r}")
+        if not self.lr > 0 or not self.max_grad_norm > 0:
+            raise ValueError(f"ModelConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
+
+
+@struct.dataclass
+class ModelState:
+    params: dict
+    opt_state: optax.OptState
+    key: jax.Array
+    updates: jax.Array
+    nan_step: jax.Array
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """Mean-squared-error regression of x' on (x, o) over a `Transitions` dataset held in memory."""
+
+    cfg: ModelConfig
+    model: object  # VectorModel or ImageModel
+
+    def _tx(self):
+        return optax.chain(optax.clip_by_global_norm(self.cfg.max_grad_norm), optax.adam(self.cfg.lr))
+
+    def init(self, key) -> ModelState:
+        k, key = jax.random.split(key)
+        params = self.model.init(k)
+        return ModelState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
+
+    def loss(self, params, x, o, x_next):
+        return jnp.mean((self.model(params, x, o) - x_next) ** 2)
+
+    def update(self, ms: ModelState, data: Transitions):
+        key, k = jax.random.split(ms.key)
+        idx = jax.random.randint(k, (self.cfg.batch,), 0, data.o.shape[0])
+        loss, grads = jax.value_and_grad(self.loss)(ms.params, data.x[idx], data.o[idx], data.x_next[idx])
+        params, opt, nan = guard.apply(self._tx(), ms.params, ms.opt_state, grads, loss, ms.updates, ms.nan_step)
+        ms = ms.replace(params=params, opt_state=opt, key=key, updates=ms.updates + 1, nan_step=nan)
+        return ms, loss
+
+    def chunk(self, ms: ModelState, data: Transitions):
+        """`updates_per_chunk` updates in one `lax.scan` (jit it)."""
+        ms, losses = jax.lax.scan(lambda s, _: self.update(s, data), ms, None, length=self.cfg.updates_per_chunk)
+        return ms, {"loss": losses.mean(), "nan_step": ms.nan_step, "updates": ms.updates}
+
+    def evaluate(self, params, data: Transitions, batch: int = 1024) -> dict:
+        """Held-out mean-squared error of the model and of the 'nothing changes' baseline x' = x."""
+        f = jax.jit(lambda x, o, xn: (jnp.sum((self.model(params, x, o) - xn) ** 2), jnp.sum((x - xn) ** 2)))
+        n = data.o.shape[0]
+        tot = [f(data.x[i:i + batch], data.o[i:i + batch], data.x_next[i:i + batch]) for i in range(0, n, batch)]
+        size = n * int(jnp.prod(jnp.asarray(data.x.shape[1:])))
+        return {"mse": float(sum(t[0] for t in tot)) / size, "mse_identity": float(sum(t[1] for t in tot)) / size}
