@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint train-skills train-maze collect-manip train-manip-critics bench-maze bench-skills bench-manip bench-manip-skills manip-skills manip-gif clean
+.PHONY: setup test test-slow lint train-skills train-maze collect-manip train-manip-critics train-manip bench-maze bench-skills bench-manip bench-manip-skills manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -42,6 +42,10 @@ collect-manip: $(STAMP)
 
 train-manip-critics: $(STAMP)
 	$(BIN)/python -m experiments.train_manip_critics $(if $(PRESET),--preset $(PRESET),)
+
+# VFS-MB end to end (data, critics, one-step models, MPC, Table 3): cpu preset on a CPU host, full on a GPU
+train-manip: $(STAMP)
+	$(BIN)/python -m experiments.train_manip $(if $(PRESET),--preset $(PRESET),)
 
 bench-skills: $(STAMP)
 	$(BIN)/python -m experiments.bench_skills --envs MultiRoom-N6,KeyCorridor-S6R3 --batches 1,1024,16384 --modes while,scan --json docs/bench_skills_cpu.json

@@ -49,3 +49,13 @@ def write_json(path: str | None, payload) -> None:
     if path:
         with open(path, "w") as f:
             json.dump(payload, f, indent=1)
+
+
+def paper_table(name: str) -> dict:
+    """One table of the project's copy of the paper's numbers (`results/paper_tables.json`)."""
+    import pathlib
+
+    tables = json.loads((pathlib.Path(__file__).resolve().parents[1] / "results" / "paper_tables.json").read_text())
+    if name not in tables:
+        raise KeyError(f"no table {name!r} in results/paper_tables.json; it has {sorted(tables)}")
+    return tables[name]

@@ -22,6 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import envs.manip as manip
+from envs.manip import goals, render
 from envs.manip import skills as mskills
 from experiments import runinfo
 from vfs_jax.data import shards as S
@@ -47,14 +49,23 @@ PRESETS = {
 }
 
 
-def load(folder, input_kind: str, shards=None):
+def where_targets(task: str, state: np.ndarray) -> np.ndarray:
+    """f32[n, 10, 3]: each task object's image (row, column) and presence, from the privileged state
+    vectors (`Obs.vector`): the keypoint supervision of `ImageCritics.supervision` (training only)."""
+    n = goals.N
+    xyz = state[:, : 3 * n].reshape(-1, n, 3)
+    return np.concatenate([render.project(manip.make(task).model, xyz), state[:, 3 * n: 4 * n, None]], -1)
+
+
+def load(folder, input_kind: str, shards=None, task: str = "Tabletop-O5"):
     """(Dataset, arrays for metrics) of the transitions of `shards` (indices) in `folder`."""
     parts = [S.transitions(S.read_shard(S.shard_path(folder, i)), after=False) for i in shards]  # V reads obs only
     t = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     target, weight = targets(t["closed"], t["skill"].astype(np.int64), t["value"])
     image = input_kind == "image"
     obs = CameraObs(jnp.asarray(t["rgb"]), jnp.asarray(t["depth"])) if image else jnp.asarray(t["state"])
-    return Dataset(obs, jnp.asarray(target), jnp.asarray(weight)), t
+    aux = jnp.asarray(where_targets(task, t["state"])) if image else None  # keypoint supervision (aux_weight)
+    return Dataset(obs, jnp.asarray(target), jnp.asarray(weight), aux), t
 
 
 def metrics(v_hat, t, threshold=None) -> dict:
@@ -107,6 +118,51 @@ def calibration_png(path, v_hat, t, title):
     plt.close(fig)
 
 
+def ensure_data(task: str, preset: str, data=None) -> pathlib.Path:
+    """The shard folder of `task`: the default data/manip/<task>/<preset> is collected or completed first; a
+    folder passed as `data` only when it is empty."""
+    from experiments import collect_manip
+
+    given = data is not None
+    data = pathlib.Path(data or f"data/manip/{task}/{preset}")
+    if S.complete_shards(data) < (2 if given else collect_manip.PRESETS[preset]["shards"]):
+        print(f"collecting {data} (collect_manip --preset {preset}; it resumes)", file=sys.stderr)
+        collect_manip.main(["--preset", preset, "--task", task, "--out", str(data)])
+    collected = (S.read_manifest(data) or {}).get("config", {}).get("task")
+    if collected != task:
+        raise SystemExit(f"{data} holds shards of {collected}, not of --task {task}; pass --data")
+    if S.complete_shards(data) < 2:
+        raise SystemExit(f"{data} holds {S.complete_shards(data)} shard(s); at least 2 are needed (one held out)")
+    return data
+
+
+def make_critics(p: Preset, input_kind: str):
+    return ImageCritics(channels=p.channels, hidden=p.hidden) if input_kind == "image" else StateCritics()
+
+
+def fit(p: Preset, task: str, input_kind: str, data: pathlib.Path, out: pathlib.Path):
+    """Train (or resume, or reload when done) the critics on all but the last tenth of the shards:
+    (critics, params, history, (train, t_train), (test, t_test), config)."""
+    n = S.complete_shards(data)
+    n_test = max(1, n // 10)
+    critics = make_critics(p, input_kind)
+    vfit = ValueFit(p.fit, critics)
+    print(f"train_manip_critics preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} {task} input={input_kind}: "
+          f"{n - n_test} training shards, {n_test} held out, from {data}", file=sys.stderr)
+    train, t_train = load(data, input_kind, range(n - n_test), task)
+    test, t_test = load(data, input_kind, range(n - n_test, n), task)
+    config = {"preset": p.name, "task": task, "input": input_kind, "fit": dataclasses.asdict(p.fit),
+              "chunks": p.chunks, "critics": dataclasses.asdict(critics), "data": str(data), "train_shards": n - n_test}
+    run = Run(out, config)
+    init = jax.jit(vfit.init)
+    chunk = functools.partial(jax.jit(vfit.chunk), data=train)
+    state, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(0)), chunk, p.chunks,
+                             f"manip critics ({p.name}, {input_kind})",
+                             lambda m: {"loss": float(m["loss"]), "mae": float(m["mae"])})
+    run.close()
+    return critics, state.params, hist, (train, t_train), (test, t_test), config
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
@@ -117,42 +173,16 @@ def main(argv=None):
     ap.add_argument("--results", default=None)
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
-    data = pathlib.Path(a.data or f"data/manip/{a.task}/{p.name}")
-    if S.complete_shards(data) == 0:
-        from experiments import collect_manip
-
-        print(f"no shards in {data}: collecting them (collect_manip --preset {p.name})", file=sys.stderr)
-        collect_manip.main(["--preset", p.name, "--task", a.task, "--out", str(data)])
-    collected = (S.read_manifest(data) or {}).get("config", {}).get("task")
-    if collected != a.task:
-        raise SystemExit(f"{data} holds shards of {collected}, not of --task {a.task}; pass --data")
-    n = S.complete_shards(data)
-    if n < 2:
-        raise SystemExit(f"{data} holds {n} shard(s); at least 2 are needed (one held out)")
-    n_test = max(1, n // 10)
-    sub = a.input if a.input == "image" else "state"
+    t0 = time.perf_counter()
+    data = ensure_data(a.task, p.name, a.data)
+    sub = a.input
     out = pathlib.Path(a.out or f"runs/manip_critics/{a.task}/{p.name}") / sub
     results = pathlib.Path(a.results or (out / "results" if p.name == "smoke" else f"results/manip/critics_{sub}"))
-    critics = (ImageCritics(channels=p.channels, hidden=p.hidden) if a.input == "image" else StateCritics())
-    fit = ValueFit(p.fit, critics)
-    print(f"train_manip_critics preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} {a.task} input={a.input}: "
-          f"{n - n_test} training shards, {n_test} held out, from {data}", file=sys.stderr)
-    t0 = time.perf_counter()
-    train, t_train = load(data, a.input, range(n - n_test))
-    test, t_test = load(data, a.input, range(n - n_test, n))
-    config = {"preset": p.name, "task": a.task, "input": a.input, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
-              "critics": dataclasses.asdict(critics), "data": str(data), "train_shards": n - n_test}
-    run = Run(out, config)
-    init = jax.jit(fit.init)
-    chunk = functools.partial(jax.jit(fit.chunk), data=train)
-    state, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(0)), chunk, p.chunks,
-                             f"manip critics ({p.name}, {a.input})",
-                             lambda m: {"loss": float(m["loss"]), "mae": float(m["mae"])})
-    run.close()
+    critics, params, hist, (train, t_train), (test, t_test), config = fit(p, a.task, a.input, data, out)
     train_s = sum(h["seconds"] for h in hist)
-    v_train = predict(critics, state.params, train.obs)
+    v_train = predict(critics, params, train.obs)
     m_train = metrics(v_train, t_train)
-    v_test = predict(critics, state.params, test.obs)
+    v_test = predict(critics, params, test.obs)
     m_test = metrics(v_test, t_test, m_train["holds_threshold"])
     bars = {"mae_absent": 0.03, "mae_held": 0.03, "mae_to_move": 0.03, "holds_f1": 0.98}
     met = {k: (m_test[k] <= b if k != "holds_f1" else m_test[k] >= b) if m_test[k] is not None else None

@@ -46,3 +46,18 @@ def render(mx: mjx.Model, data: mjx.Data, rays: np.ndarray, cam: int = 0) -> tup
     rgb = jnp.where(hit[..., None], color, jnp.asarray(BACKGROUND))
     depth = jnp.where(hit, dist * -jnp.asarray(rays)[..., 2], 0.0)
     return (jnp.clip(rgb, 0, 1) * 255).astype(jnp.uint8), depth
+
+
+def project(model: mujoco.MjModel, points: np.ndarray, camera: str = "overhead") -> np.ndarray:
+    """Image coordinates of world points [..., 3] in the camera of `camera_rays`: [..., 2] = (row, column),
+    each in [-1, 1] from the first pixel centre to the last (row -1 is the image top). The camera is fixed
+    to the world, so this needs the model only."""
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if cam < 0:
+        raise ValueError(f"unknown camera {camera!r}")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    half = np.tan(np.deg2rad(model.cam_fovy[cam]) / 2)
+    q = (np.asarray(points, np.float64) - data.cam_xpos[cam]) @ data.cam_xmat[cam].reshape(3, 3)
+    u, v = q[..., 0] / -q[..., 2] / half, q[..., 1] / -q[..., 2] / half
+    return np.stack([-v, u], -1).astype(np.float32)

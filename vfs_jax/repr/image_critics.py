@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import optax
 from flax import struct
 
 from vfs_jax.nets import Conv3x3
@@ -47,7 +48,8 @@ class _Keypoints(nn.Module):
     the 16x16 feature map of a CNN, then one small MLP shared by all 90 ordered pairs (A, B) over the two
     keypoints' offset and distance, both presences and learned object embeddings (which carry the
     objects' sizes). Whether A is near B is a function of where the two are, so this head generalises
-    from fewer scenes than a dense layer over the whole map."""
+    from fewer scenes than a dense layer over the whole map. Returns (90 logits, the attention logits
+    [cells, n], presence logits [n]); the last two can be supervised (`ImageCritics.supervision`)."""
 
     channels: tuple[int, ...]
     hidden: int
@@ -55,23 +57,56 @@ class _Keypoints(nn.Module):
 
     @nn.compact
     def __call__(self, x):
+        size = x.shape[0]
         for i, c in enumerate(self.channels):
             x = nn.relu(Conv3x3(c, strides=2 if i < 2 else 1)(x))  # 64x64 -> 16x16 maps
         w, h, _ = x.shape
         logit = nn.Dense(self.n_objects, name="where")(x).reshape(w * h, self.n_objects)
         att = jax.nn.softmax(logit, axis=0)
-        gx, gy = jnp.meshgrid(jnp.linspace(-1, 1, w), jnp.linspace(-1, 1, h), indexing="ij")
-        pos = att.T @ jnp.stack([gx.reshape(-1), gy.reshape(-1)], -1)  # [n, 2]
+        pos = att.T @ cell_centres(w, size)  # [n, 2]: (row, column) in [-1, 1]
         feat = att.T @ x.reshape(w * h, -1)  # [n, C]: the features where each object is
         present = nn.Dense(1, name="present")(jnp.concatenate([feat, logit.max(0)[:, None]], -1))  # [n, 1]
+        return _Pairs(self.hidden, self.n_objects)(pos * w, present), logit, present[:, 0]
+
+
+def cell_centres(cells: int, size: int) -> jax.Array:
+    """f32[cells * cells, 2]: the (row, column) image coordinates in [-1, 1] (first to last pixel centre)
+    of the centres of a cells x cells feature map over a size x size image, row major."""
+    c = ((jnp.arange(cells) + 0.5) * size / cells - 0.5) / (size - 1) * 2 - 1
+    r, q = jnp.meshgrid(c, c, indexing="ij")
+    return jnp.stack([r.reshape(-1), q.reshape(-1)], -1)
+
+
+class _Pairs(nn.Module):
+    """One small MLP shared by all 90 ordered pairs (A, B): A - B offset and distance (in the units of
+    `pos`), each object's features and a learned embedding per object (which carries its size)."""
+
+    hidden: int
+    n_objects: int = 10
+
+    @nn.compact
+    def __call__(self, pos, feats):
         a, b = _pairs(self.n_objects)
         emb = nn.Embed(self.n_objects, 8, name="object")(jnp.arange(self.n_objects))
         d = pos[a] - pos[b]
-        z = jnp.concatenate([d, jnp.linalg.norm(d, axis=-1, keepdims=True) * 4.0, present[a], present[b],
-                             emb[a], emb[b]], -1)
+        z = jnp.concatenate([d, jnp.linalg.norm(d, axis=-1, keepdims=True), feats[a], feats[b], emb[a], emb[b]], -1)
         z = nn.relu(nn.Dense(self.hidden, name="pair0")(z))
         z = nn.relu(nn.Dense(self.hidden, name="pair1")(z))
         return nn.Dense(1, name="value")(z)[:, 0]  # [90] logits, skill order (A major)
+
+
+class _StatePairs(nn.Module):
+    """The state ablation with the same pair head: positions (cm), presence and 'in the cup' per object."""
+
+    hidden: int
+    n_objects: int = 10
+
+    @nn.compact
+    def __call__(self, v):
+        n = self.n_objects
+        pos = v[: 3 * n].reshape(n, 3) * 100.0
+        feats = jnp.stack([v[3 * n: 4 * n], v[4 * n: 5 * n]], -1)
+        return _Pairs(self.hidden, n)(pos, feats)
 
 
 def _pairs(n: int):
@@ -121,8 +156,31 @@ class ImageCritics:
         s = self.image_size
         return self.module.init(key, jnp.zeros((s, s, 4)))
 
+    def _apply(self, params, obs: CameraObs):
+        out = over_leading(lambda o: self.module.apply(params, camera_input(o)), obs, 2, lambda o: o.depth)
+        return out if self.head == "keypoints" else (out, None, None)
+
     def logits(self, params, obs: CameraObs) -> jax.Array:
-        return over_leading(lambda o: self.module.apply(params, camera_input(o)), obs, 2, lambda o: o.depth)
+        return self._apply(params, obs)[0]
+
+    def supervision(self, params, obs: CameraObs, where: jax.Array) -> jax.Array:
+        """The optional auxiliary loss of the keypoint head, used in training only (the critics still read
+        only the image): `where` f32[..., n, 3] holds each object's (row, column) in the image ([-1, 1],
+        `envs.manip.render.project` of the privileged positions) and whether it is on the table. The loss is
+        the cross-entropy of each present object's attention against a Gaussian bump (0.6 cells) at its
+        true cell, plus the cross-entropy of presence."""
+        if self.head != "keypoints":
+            raise ValueError("ImageCritics.supervision needs head='keypoints'")
+        _, logit, present = self._apply(params, obs)  # [..., cells, n], [..., n]
+        cells = int(round(logit.shape[-2] ** 0.5))
+        grid = cell_centres(cells, self.image_size)  # [cells^2, 2]
+        d2 = ((where[..., None, :, :2] - grid[:, None]) ** 2).sum(-1)  # [..., cells^2, n]
+        sigma = 0.6 * 2.0 / cells
+        bump = jax.nn.softmax(-d2 / (2 * sigma ** 2), axis=-2)
+        on = where[..., 2]
+        ce = -(bump * jax.nn.log_softmax(logit, axis=-2)).sum(-2)  # [..., n]
+        att = (ce * on).sum() / jnp.maximum(on.sum(), 1.0)
+        return att + optax.sigmoid_binary_cross_entropy(present, on).mean()
 
     def __call__(self, params, obs: CameraObs) -> jax.Array:
         return jax.nn.sigmoid(self.logits(params, obs))
@@ -132,14 +190,22 @@ class ImageCritics:
 
 @dataclass(frozen=True)
 class StateCritics:
-    """The ablation: the 90 values from the privileged state vector (object positions, presence, held, TCP)."""
+    """The ablation: the 90 values from the privileged state vector (`Obs.vector`: object positions,
+    presence, held, TCP), by the same pair head as the image critics (`head="pairs"`) or an MLP."""
 
     state_dim: int = 53
     hidden: tuple[int, ...] = (256, 256)
+    head: str = "pairs"
     dim: int = N_SKILLS
+
+    def __post_init__(self):
+        if self.head not in ("pairs", "mlp"):
+            raise ValueError(f"StateCritics.head must be 'pairs' or 'mlp', got {self.head!r}")
 
     @property
     def module(self):
+        if self.head == "pairs":
+            return _StatePairs(self.hidden[0])
         return _MLP(self.hidden, self.dim)
 
     def init(self, key):

@@ -46,6 +46,7 @@ class Dataset:
     obs: object  # the critics' input, leading axis n (a CameraObs or a state array)
     target: jax.Array  # f32[n, k]
     weight: jax.Array  # f32[n, k]: each target's weight (0: unknown)
+    aux: jax.Array | None = None  # optional privileged supervision of the same observations (`FitConfig.aux_weight`)
 
 
 @dataclass(frozen=True)
@@ -54,12 +55,15 @@ class FitConfig:
     updates_per_chunk: int = 100
     lr: float = 1e-3
     max_grad_norm: float = 1.0
+    aux_weight: float = 0.0  # weight of `critics.supervision(params, obs, aux)` (0: pure policy evaluation)
 
     def __post_init__(self):
         for name in ("batch", "updates_per_chunk"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"FitConfig.{name} must be a positive int, got {v!r}")
+        if self.aux_weight < 0:
+            raise ValueError(f"FitConfig.aux_weight must be >= 0, got {self.aux_weight}")
         if self.lr <= 0 or self.max_grad_norm <= 0:
             raise ValueError(f"FitConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
 
@@ -86,20 +90,24 @@ class ValueFit:
         params = self.critics.init(k_net)
         return FitState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
 
-    def loss(self, params, obs, target, weight):
-        """Weighted cross-entropy (soft targets) and the weighted mean |V_hat - target|."""
+    def loss(self, params, obs, target, weight, aux=None):
+        """Weighted cross-entropy (soft targets) [+ aux_weight x the critics' supervision], and the
+        weighted mean |V_hat - target|."""
         logit = self.critics.logits(params, obs)
         m = weight.astype(jnp.float32)
         ce = (optax.sigmoid_binary_cross_entropy(logit, target) * m).sum() / jnp.maximum(m.sum(), 1.0)
         mae = (jnp.abs(jax.nn.sigmoid(logit) - target) * m).sum() / jnp.maximum(m.sum(), 1.0)
+        if aux is not None and self.cfg.aux_weight > 0:
+            ce = ce + self.cfg.aux_weight * self.critics.supervision(params, obs, aux)
         return ce, mae
 
     def update(self, fs: FitState, data: Dataset):
         key, k = jax.random.split(fs.key)
         idx = jax.random.randint(k, (self.cfg.batch,), 0, data.target.shape[0])
         obs = jax.tree.map(lambda x: x[idx], data.obs)
+        aux = None if data.aux is None else data.aux[idx]
         (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(fs.params, obs, data.target[idx],
-                                                                         data.weight[idx])
+                                                                         data.weight[idx], aux)
         params, opt, nan = guard.apply(self._tx(), fs.params, fs.opt_state, grads, loss, fs.updates, fs.nan_step)
         fs = fs.replace(params=params, opt_state=opt, key=key, updates=fs.updates + 1, nan_step=nan)
         return fs, {"loss": loss, "mae": mae}

@@ -1,0 +1,83 @@
+"""The three table-top representations of Table 3 under one model and planner (issue "VFS-MB").
+
+Each `Method` says how a state is represented (x), which skills the planner may sample, how x is scored
+against the goal's x, and which one-step model predicts it:
+- **VFS**: x = Z, the 90 learned critic values from the camera (`ImageCritics`); valid skills are those
+  whose value reads above `VALID` (the critics say A and B are on the table); cost ||Z - Z_g||^2.
+- **Oracle State**: x = the privileged state vector (`Obs.vector`); valid = A and B present; cost: squared
+  distance of the object positions to the goal state's.
+- **Raw Image**: x = the camera image pooled to 16x16 (RGB in [0, 1], depth in metres); cost: pixel MSE
+  to the goal image. It is given the true "A and B on the table" mask, which favours the baseline.
+"""
+
+from dataclasses import dataclass
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.manip import goals
+from envs.manip import skills as mskills
+from vfs_jax.mb.model import ImageModel, VectorModel
+from vfs_jax.mb.planners import squared_distance
+from vfs_jax.repr.image_critics import CameraObs
+
+VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
+METHODS = ("VFS", "Oracle State", "Raw Image")
+_A, _B = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(mskills.N_SKILLS)))
+
+
+def pool(rgb, depth_mm, size: int):
+    """f32[..., size, size, 4]: the camera image average-pooled to `size` (rgb in [0, 1], depth in m)."""
+    x = jnp.concatenate([jnp.asarray(rgb, jnp.float32) / 255.0, jnp.asarray(depth_mm, jnp.float32)[..., None] / 1000.0],
+                        -1)
+    s = x.shape[-2]
+    f = s // size
+    lead = x.shape[:-3]
+    return x.reshape(*lead, size, f, size, f, 4).mean((-4, -2))
+
+
+def present_mask(state_vec):
+    """bool[..., 90]: A and B on the table, from the state vector (`Obs.vector`)."""
+    on = state_vec[..., 3 * goals.N: 4 * goals.N] > 0.5
+    return on[..., _A] & on[..., _B]
+
+
+def position_distance(x, goal):
+    """Squared distance of the task objects' positions (the first 30 entries of the state vector)."""
+    n = 3 * goals.N
+    return ((x[..., :n] - goal[None, :n]) ** 2).sum(-1)
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    model: object
+    score: Callable
+    features: Callable  # (rgb uint8, depth uint16 mm, state f32) with any leading dims -> x
+    valid: Callable  # (x, state f32) -> bool[..., 90]
+
+
+def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), image_size: int = 16,
+         image_channels=(32, 64), image_hidden: int = 512) -> Method:
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; allowed: {METHODS}")
+    if name == "VFS":
+        if critics is None:
+            raise ValueError("method VFS needs the critics and their params")
+        embed = jax.jit(lambda rgb, depth: critics(critic_params, CameraObs(rgb, depth)))
+        return Method(name, VectorModel(critics.dim, mskills.N_SKILLS, hidden), squared_distance,
+                      lambda rgb, depth, state: embed(rgb, depth), lambda x, state: x > VALID)
+    if name == "Oracle State":
+        return Method(name, VectorModel(53, mskills.N_SKILLS, hidden), position_distance,
+                      lambda rgb, depth, state: jnp.asarray(state), lambda x, state: present_mask(state))
+    return Method(name, ImageModel(image_size, 4, mskills.N_SKILLS, image_channels, image_hidden), squared_distance,
+                  lambda rgb, depth, state: pool(rgb, depth, image_size), lambda x, state: present_mask(state))
+
+
+def features_in_batches(method: Method, rgb, depth, state, batch: int = 512) -> np.ndarray:
+    """x for a flat batch of observations, `batch` at a time (the critics run on the images)."""
+    n = rgb.shape[0]
+    return np.concatenate([np.asarray(method.features(rgb[i:i + batch], depth[i:i + batch], state[i:i + batch]))
+                           for i in range(0, n, batch)])

@@ -1,0 +1,227 @@
+"""`make train-manip`: VFS-MB end to end on the table top (paper §6, App. A.2, Table 3).
+
+    python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
+        [--methods VFS,Oracle State,Raw Image] [--planners random,cem,mppi] [--out DIR] [--results DIR]
+
+Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
+(or reuses them, `train_manip_critics`), trains one one-step model per method on the training shards
+(`vfs_jax.mb.model`, orbax checkpoints: rerun to resume), then evaluates MPC (`vfs_jax.mb.mpc`) on start
+scenes with semantic goals whose goal scenes the scripted solver reached (`envs.manip.solver`). Writes
+`<results>/table3.json` and `.md` (ours beside the paper's), a value-trace PNG and a t-SNE PNG of Z.
+"""
+
+import argparse
+import dataclasses
+import functools
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+import envs.manip as manip
+from envs.manip import goals, solver
+from envs.manip.cskill import CSkillStep
+from experiments import manip_figures, manip_methods, runinfo
+from experiments import train_manip_critics as TC
+from vfs_jax.data import shards as S
+from vfs_jax.mb import mpc
+from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
+from vfs_jax.mb.planners import PlannerConfig, make_plan
+from vfs_jax.run import Run, run_chunks, write_json
+
+HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}  # the paper's H
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    model: ModelConfig
+    chunks: int
+    episodes: int
+    hidden: tuple[int, ...] = (500, 500, 500)
+    candidates: int = 50
+    horizon: dict | None = None  # None: the paper's H per task
+    iterations: int = 4  # CEM / MPPI rounds
+    image_channels: tuple[int, ...] = (32, 64)
+    image_hidden: int = 512
+
+
+PRESETS = {
+    "smoke": Preset("smoke", ModelConfig(batch=16, updates_per_chunk=10), 2, 3, hidden=(32, 32), candidates=8,
+                    horizon={"Tabletop-O5": 2, "Tabletop-O10": 2}, iterations=2, image_channels=(8,), image_hidden=32),
+    "cpu": Preset("cpu", ModelConfig(batch=256, updates_per_chunk=250), 12, 100),
+    "full": Preset("full", ModelConfig(batch=1024, updates_per_chunk=500), 40, 100),
+}
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    """The 95% Wilson interval of k successes in n."""
+    if n == 0:
+        return [0.0, 1.0]
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [float(max(c - h, 0.0)), float(min(c + h, 1.0))]
+
+
+def transitions(method, folder, shards) -> Transitions:
+    """The method's (x, o, x') over the chained trajectories of `shards`."""
+    xs, os_, xn = [], [], []
+    for i in shards:
+        sh = S.read_shard(S.shard_path(folder, i))
+        b, l1 = sh["rgb"].shape[:2]
+        flat = lambda k: sh[k].reshape(b * l1, *sh[k].shape[2:])
+        x = manip_methods.features_in_batches(method, flat("rgb"), flat("depth"), flat("state"))
+        x = x.reshape(b, l1, *x.shape[1:])
+        xs.append(x[:, :-1].reshape(-1, *x.shape[2:]))
+        xn.append(x[:, 1:].reshape(-1, *x.shape[2:]))
+        os_.append(sh["skill"].reshape(-1).astype(np.int32))
+    cat = lambda v: jnp.asarray(np.concatenate(v))
+    return Transitions(cat(xs), cat(os_), cat(xn))
+
+
+def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int):
+    fit = ModelFit(p.model, method.model)
+    train = transitions(method, data, range(n_train))
+    test = transitions(method, data, range(n_train, n))
+    config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
+              "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train}
+    run = Run(out / "models" / method.name.replace(" ", "_"), config)
+    init = jax.jit(fit.init)
+    chunk = functools.partial(jax.jit(fit.chunk), data=train)
+    st, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(1)), chunk, p.chunks, f"model {method.name} ({p.name})",
+                          lambda m: {"loss": float(m["loss"])})
+    run.close()
+    return st.params, {"history": hist, "held_out": fit.evaluate(st.params, test),
+                       "train_transitions": int(train.o.shape[0])}
+
+
+def eval_tasks(env, step, n: int, seed: int = 2026):
+    """Start scenes and goals whose goal scene the solver reached (goals already met at the start are
+    skipped): (starts, must, goal states, kinds, per-kind solver reach counts)."""
+    sample = jax.jit(jax.vmap(env.sample_task))
+    met = jax.jit(jax.vmap(env.goal_reached))
+    keep, tried = [], {k: [0, 0] for k in goals.GOAL_KINDS}
+    for r in range(8):
+        starts, kind, must = sample(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), r), n))
+        end, reached, _ = solver.solve(env, step, starts, np.asarray(must))
+        fresh = ~np.asarray(met(starts, must))
+        for k, ok, f in zip(np.asarray(kind), reached, fresh, strict=True):
+            if f:
+                tried[goals.GOAL_KINDS[k]][0] += 1
+                tried[goals.GOAL_KINDS[k]][1] += int(ok)
+        idx = np.flatnonzero(reached & fresh)
+        keep.append(tuple(jax.tree.map(lambda x: np.asarray(x)[idx], t) for t in (starts, kind, must, end)))
+        if sum(len(k[1]) for k in keep) >= n:
+            break
+    starts = jax.tree.map(lambda *a: np.concatenate(a)[:n], *[k[0] for k in keep])
+    kinds = np.concatenate([k[1] for k in keep])[:n]
+    must = np.concatenate([k[2] for k in keep])[:n]
+    ends = jax.tree.map(lambda *a: np.concatenate(a)[:n], *[k[3] for k in keep])
+    return starts, must, ends, kinds, {k: {"tried": v[0], "reached": v[1]} for k, v in tried.items()}
+
+
+def make_observe(env, method):
+    render = jax.jit(jax.vmap(env.render))
+    vec = jax.jit(jax.vmap(lambda s: env.observe(s).vector()))
+
+    def observe(states):
+        rgb, depth = render(states)
+        mm = jnp.clip(jnp.round(depth * 1000.0), 0, 65535).astype(jnp.uint16)
+        v = vec(states)
+        x = method.features(rgb, mm, v)
+        return x, method.valid(x, v)
+
+    return observe
+
+
+def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget):
+    plan = jax.jit(jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0)))
+    met = jax.jit(jax.vmap(env.goal_reached))
+    must_j = jnp.asarray(must)
+    bar = tqdm(total=budget, desc=f"MPC {method.name} {planner.kind}", file=sys.stderr, leave=False)
+    eps = mpc.run(plan, params, make_observe(env, method), step, lambda s: met(s, must_j), starts, jnp.asarray(goal_x),
+                  key, budget, progress=lambda t, done: bar.update(1) or bar.set_postfix(solved=f"{done.mean():.2f}"))
+    bar.close()
+    return eps
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
+    ap.add_argument("--tasks", default="Tabletop-O5,Tabletop-O10")
+    ap.add_argument("--methods", default=",".join(manip_methods.METHODS))
+    ap.add_argument("--planners", default="random,cem,mppi")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--results", default=None)
+    a = ap.parse_args(argv)
+    p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    tasks, methods, planners = (x.split(",") for x in (a.tasks, a.methods, a.planners))
+    for t in tasks:
+        if t not in manip.NAMES:
+            ap.error(f"--tasks: unknown task {t!r}; allowed: {', '.join(manip.NAMES)}")
+    for m in methods:
+        if m not in manip_methods.METHODS:
+            ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.METHODS)}")
+    for k in planners:
+        try:
+            PlannerConfig(kind=k)
+        except ValueError as e:
+            ap.error(f"--planners: {e}")
+    default = f"runs/manip/{p.name}/results" if p.name == "smoke" else f"results/manip/{p.name}"
+    results = pathlib.Path(a.results or default)
+    t0 = time.perf_counter()
+    rows, extra = [], {}
+    for task in tasks:
+        out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
+        cp = TC.PRESETS[p.name]
+        data = TC.ensure_data(task, p.name, out / "data" if p.name == "smoke" else None)
+        critics, cparams, *_ = TC.fit(cp, task, "image", data, out / "critics" / "image")
+        env = manip.make(task)
+        step = CSkillStep(env)
+        n = S.complete_shards(data)
+        n_train = n - max(1, n // 10)
+        horizon = (p.horizon or HORIZON)[task]
+        starts, must, ends, kinds, reach = eval_tasks(env, step, p.episodes)
+        info = {"solver_reach": reach, "episodes": int(len(kinds)), "horizon": horizon, "budget": 2 * horizon,
+                "models": {}}
+        for name in methods:
+            method = manip_methods.make(name, critics, cparams, p.hidden, image_channels=p.image_channels,
+                                        image_hidden=p.image_hidden)
+            params, minfo = train_model(p, method, task, data, out, n_train, n)
+            info["models"][name] = minfo
+            goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
+            for k in planners:
+                cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon,
+                                    iterations=1 if k == "random" else p.iterations)
+                eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
+                               jax.random.PRNGKey(5), 2 * horizon)
+                ok = np.asarray(eps.success)
+                rows.append({"task": task, "method": name, "planner": k, "success": float(ok.mean()), "n": int(ok.size),
+                             "ci95": wilson(int(ok.sum()), ok.size), "success_first20": float(ok[:20].mean()),
+                             "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
+                             "by_goal_kind": {g: float(ok[kinds == i].mean()) if (kinds == i).any() else None
+                                              for i, g in enumerate(goals.GOAL_KINDS)}})
+                print(rows[-1], file=sys.stderr)
+                if name == "VFS" and k == planners[0]:
+                    manip_figures.value_trace(results / f"value_trace_{task}.png", eps, 0, task)
+            if name == "VFS":
+                manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
+        extra[task] = info
+    payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco"), "preset": p.name,
+               "reduced": p.name != "full", "command": " ".join(["python -m experiments.train_manip",
+                                                                 *(sys.argv[1:] if argv is None else argv)]),
+               "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
+               "paper": runinfo.paper_table("table3_manipulation_success")}
+    write_json(results / "table3.json", payload)
+    (results / "table3.md").write_text(manip_figures.table3_md(payload))
+    print(f"-> {results}/table3.json, table3.md", file=sys.stderr)
+    return payload
+
+
+if __name__ == "__main__":
+    main()

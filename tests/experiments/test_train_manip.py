@@ -1,0 +1,53 @@
+"""`train_manip --preset smoke` end to end on O5: data, critics, three models, three planners, Table 3."""
+
+import json
+
+import pytest
+
+from experiments import train_manip as T
+
+pytestmark = pytest.mark.xdist_group("manip_collect")
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train_manip")
+    args = ["--preset", "smoke", "--tasks", "Tabletop-O5", "--out", str(root / "out"), "--results", str(root / "res")]
+    return root, args, T.main(args)
+
+
+def test_smoke_writes_table3_and_figures(smoke):
+    root, _, payload = smoke
+    res = root / "res"
+    table = json.loads((res / "table3.json").read_text())
+    assert table["preset"] == "smoke" and table["reduced"]
+    runs = {(r["method"], r["planner"]) for r in table["rows"]}
+    assert runs == {(m, k) for m in ("VFS", "Oracle State", "Raw Image") for k in ("random", "cem", "mppi")}
+    for r in table["rows"]:
+        assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
+    info = table["tasks"]["Tabletop-O5"]
+    assert info["episodes"] == 3 and info["budget"] == 2 * info["horizon"]
+    for name, m in info["models"].items():
+        assert m["history"][-1]["loss"] < m["history"][0]["loss"] * 1.5, name
+    md = (res / "table3.md").read_text()
+    assert "SMOKE" in md and "| VFS | random |" in md and "1.00" in md  # the paper's VFS O5 number beside ours
+    for png in ("value_trace_Tabletop-O5.png", "tsne_Tabletop-O5.png"):
+        assert (res / png).stat().st_size > 1000
+    assert payload["rows"] == table["rows"]
+
+
+def test_rerun_reuses_data_critics_and_models(smoke):
+    root, args, payload = smoke
+    again = T.main(args)
+    for name, m in again["tasks"]["Tabletop-O5"]["models"].items():
+        assert m["history"] == payload["tasks"]["Tabletop-O5"]["models"][name]["history"]
+    assert [r["success"] for r in again["rows"]] == [r["success"] for r in payload["rows"]]
+
+
+def test_bad_arguments_name_the_allowed_values(capsys):
+    with pytest.raises(SystemExit):
+        T.main(["--preset", "smoke", "--methods", "VAE"])
+    assert "allowed: VFS, Oracle State, Raw Image" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        T.main(["--preset", "smoke", "--planners", "greedy"])
+    assert "PlannerConfig.kind" in capsys.readouterr().err
