@@ -36,7 +36,7 @@ def _state_data(n=64, d=53, k=90, seed=0):
 
 def test_state_critics_fit_a_small_fixed_dataset():
     data, t, m = _state_data()
-    fit = ValueFit(FitConfig(batch=32, updates_per_chunk=100, lr=3e-3), StateCritics(hidden=(64,)))
+    fit = ValueFit(FitConfig(batch=32, updates_per_chunk=100, lr=3e-3), StateCritics(hidden=(64,), head="mlp"))
     fs = jax.jit(fit.init)(jax.random.PRNGKey(0))
     chunk = jax.jit(fit.chunk)
     fs, m0 = chunk(fs, data)
