@@ -180,7 +180,10 @@ def main(argv=None):
         out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
         cp = TC.PRESETS[p.name]
         data = TC.ensure_data(task, p.name, out / "data" if p.name == "smoke" else None)
-        critics, cparams, *_ = TC.fit(cp, task, "image", data, out / "critics" / "image")
+        fitted = TC.fit(cp, task, "image", data, out / "critics" / "image")
+        critics, cparams = fitted[:2]
+        crit = TC.report(cp, task, "image", data, fitted, results / f"critics_{task}", "python -m "
+                         f"experiments.train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)
         env = manip.make(task)
         step = CSkillStep(env)
         n = S.complete_shards(data)
@@ -188,7 +191,7 @@ def main(argv=None):
         horizon = (p.horizon or HORIZON)[task]
         starts, must, ends, kinds, reach = eval_tasks(env, step, p.episodes)
         info = {"solver_reach": reach, "episodes": int(len(kinds)), "horizon": horizon, "budget": 2 * horizon,
-                "models": {}}
+                "critics_held_out": crit["held_out"], "critics_bars_met": crit["bars_met"], "models": {}}
         for name in methods:
             method = manip_methods.make(name, critics, cparams, p.hidden, image_channels=p.image_channels,
                                         image_hidden=p.image_hidden)

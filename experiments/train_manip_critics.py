@@ -180,25 +180,30 @@ def main(argv=None):
     sub = a.input
     out = pathlib.Path(a.out or f"runs/manip_critics/{a.task}/{p.name}") / sub
     results = pathlib.Path(a.results or (out / "results" if p.name == "smoke" else f"results/manip/critics_{sub}"))
-    critics, params, hist, (train, t_train), (test, t_test), config = fit(p, a.task, a.input, data, out)
+    fitted = fit(p, a.task, a.input, data, out)
+    command = " ".join(["python -m experiments.train_manip_critics", *(sys.argv[1:] if argv is None else argv)])
+    return report(p, a.task, a.input, data, fitted, results, command, t0)
+
+
+def report(p: Preset, task: str, input_kind: str, data, fitted, results: pathlib.Path, command: str, t0: float):
+    """The bars on the training and held-out shards: `<results>/metrics.json` and `calibration.png`."""
+    critics, params, hist, (train, t_train), (test, t_test), config = fitted
     train_s = sum(h["seconds"] for h in hist)
-    v_train = predict(critics, params, train.obs)
-    m_train = metrics(v_train, t_train)
+    m_train = metrics(predict(critics, params, train.obs), t_train)
     v_test = predict(critics, params, test.obs)
     m_test = metrics(v_test, t_test, m_train["holds_threshold"])
     bars = {"mae_absent": 0.03, "mae_held": 0.03, "mae_to_move": 0.03, "holds_f1": 0.98}
     met = {k: (m_test[k] <= b if k != "holds_f1" else m_test[k] >= b) if m_test[k] is not None else None
            for k, b in bars.items()}
-    args = sys.argv[1:] if argv is None else argv
     payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
-               "command": " ".join(["python -m experiments.train_manip_critics", *args]), "config": config,
+               "command": command, "config": config,
                "wall_s": time.perf_counter() - t0, "train_s": train_s, "train": m_train, "held_out": m_test,
                "bars": bars, "bars_met": met, "history": hist,
                "bytes_per_transition": S.bytes_per_transition(S.read_shard(S.shard_path(data, 0)))}
     results.mkdir(parents=True, exist_ok=True)
     write_json(results / "metrics.json", payload)
     calibration_png(results / "calibration.png", v_test, t_test,
-                    f"{a.task} held-out scenes, {a.input} critics, preset {p.name}")
+                    f"{task} held-out scenes, {input_kind} critics, preset {p.name}")
     print(f"held out: {m_test}; bars met: {met} -> {results}", file=sys.stderr)
     return payload
 

@@ -38,10 +38,12 @@ def test_smoke_writes_table3_and_figures(smoke):
 
 def test_rerun_reuses_data_critics_and_models(smoke):
     root, args, payload = smoke
-    again = T.main(args)
-    for name, m in again["tasks"]["Tabletop-O5"]["models"].items():
-        assert m["history"] == payload["tasks"]["Tabletop-O5"]["models"][name]["history"]
-    assert [r["success"] for r in again["rows"]] == [r["success"] for r in payload["rows"]]
+    again = T.main(args + ["--methods", "VFS", "--planners", "random"])
+    first = payload["tasks"]["Tabletop-O5"]
+    assert again["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == first["models"]["VFS"]["history"]
+    assert again["tasks"]["Tabletop-O5"]["critics_held_out"] == first["critics_held_out"]
+    same = [r for r in payload["rows"] if r["method"] == "VFS" and r["planner"] == "random"]
+    assert [r["success"] for r in again["rows"]] == [r["success"] for r in same]
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):

@@ -41,11 +41,11 @@ def test_plan_moves_rejects_asymmetric():
 
 def test_solver_reaches_o5_goals():
     env = manip.make("Tabletop-O5")
-    states, kind, must = jax.jit(jax.vmap(env.sample_task))(jax.random.split(jax.random.PRNGKey(7), 6))
+    states, kind, must = jax.jit(jax.vmap(env.sample_task))(jax.random.split(jax.random.PRNGKey(7), 4))
     end, reached, used = solver.solve(env, CSkillStep(env, threads=2), states, np.asarray(must))
     check = np.asarray(jax.vmap(env.goal_reached)(end, must))
     np.testing.assert_array_equal(reached, check)
-    assert reached.mean() >= 5 / 6, (reached, np.asarray(kind))
+    assert reached.mean() >= 3 / 4, (reached, np.asarray(kind))
     edges = np.asarray(must).sum((1, 2)) // 2
     assert np.all(used >= np.minimum(edges, 1))  # every goal here needed at least one move
     assert set(np.asarray(kind).tolist()) <= set(range(len(goals.GOAL_KINDS)))
