@@ -139,10 +139,16 @@ def make_observe(env, method):
     return observe
 
 
-def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget):
-    plan = jax.jit(jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0)))
-    met = jax.jit(jax.vmap(env.goal_reached))
+def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget, backend="c"):
+    """MPC over all episodes at once: the host loop over C MuJoCo skills, or (backend "mjx") the whole
+    episode as one jitted `lax.scan` of plan, MJX skill, camera and critics (the accelerator path)."""
+    plan = jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0))
+    met = jax.vmap(env.goal_reached)
     must_j = jnp.asarray(must)
+    if backend == "mjx":
+        episodes = jax.jit(mpc.make_scan(plan, make_observe(env, method), step, lambda s: met(s, must_j), budget))
+        return episodes(params, starts, jnp.asarray(goal_x), key)[1]
+    plan, met = jax.jit(plan), jax.jit(met)
     bar = tqdm(total=budget, desc=f"MPC {method.name} {planner.kind}", file=sys.stderr, leave=False)
     eps = mpc.run(plan, params, make_observe(env, method), step, lambda s: met(s, must_j), starts, jnp.asarray(goal_x),
                   key, budget, progress=lambda t, done: bar.update(1) or bar.set_postfix(solved=f"{done.mean():.2f}"))
@@ -156,10 +162,13 @@ def main(argv=None):
     ap.add_argument("--tasks", default="Tabletop-O5,Tabletop-O10")
     ap.add_argument("--methods", default=",".join(manip_methods.METHODS))
     ap.add_argument("--planners", default="random,cem,mppi")
+    ap.add_argument("--backend", choices=("c", "mjx"), default=None,
+                    help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None)
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    backend = a.backend or ("c" if jax.default_backend() == "cpu" else "mjx")
     tasks, methods, planners = (x.split(",") for x in (a.tasks, a.methods, a.planners))
     for t in tasks:
         if t not in manip.NAMES:
@@ -185,7 +194,7 @@ def main(argv=None):
         crit = TC.report(cp, task, "image", data, fitted, results / f"critics_{task}", "python -m "
                          f"experiments.train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)
         env = manip.make(task)
-        step = CSkillStep(env)
+        step = CSkillStep(env) if backend == "c" else jax.jit(jax.vmap(env.step))
         n = S.complete_shards(data)
         n_train = n - max(1, n // 10)
         horizon = (p.horizon or HORIZON)[task]
@@ -202,7 +211,7 @@ def main(argv=None):
                 cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon,
                                     iterations=1 if k == "random" else p.iterations)
                 eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
-                               jax.random.PRNGKey(5), 2 * horizon)
+                               jax.random.PRNGKey(5), 2 * horizon, backend)
                 ok = np.asarray(eps.success)
                 rows.append({"task": task, "method": name, "planner": k, "success": float(ok.mean()), "n": int(ok.size),
                              "ci95": wilson(int(ok.sum()), ok.size), "success_first20": float(ok[:20].mean()),
@@ -216,6 +225,7 @@ def main(argv=None):
                 manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
         extra[task] = info
     payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco"), "preset": p.name,
+               "skills_backend": backend,
                "reduced": p.name != "full", "command": " ".join(["python -m experiments.train_manip",
                                                                  *(sys.argv[1:] if argv is None else argv)]),
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,

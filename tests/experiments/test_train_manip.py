@@ -53,3 +53,12 @@ def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--planners", "greedy"])
     assert "PlannerConfig.kind" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_mjx_backend_runs_the_episode_as_one_jitted_scan(smoke):
+    """The accelerator path on the CPU (slow here: MJX compiles the whole episode)."""
+    _, args, payload = smoke
+    again = T.main(args + ["--methods", "Oracle State", "--planners", "random", "--backend", "mjx"])
+    assert again["skills_backend"] == "mjx" and len(again["rows"]) == 1
+    assert 0 <= again["rows"][0]["success"] <= 1
