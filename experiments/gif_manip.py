@@ -76,6 +76,50 @@ def record(env: manip.Env, key: jax.Array, n_skills: int, size: tuple[int, int],
     return frames, captions, drift
 
 
+def record_episode(env: manip.Env, state, skill_ids, size: tuple[int, int], every: int, view: str = "front",
+                   title: str = ""):
+    """Frames and captions of a given skill sequence from a given (single) state, run on C MuJoCo
+    (`CSkillStep`, the CPU skill step MPC used), one frame every `every` physics steps. Skills that do
+    not run (-1, absent objects, a relation that already holds) add no frames."""
+    from envs.manip.cskill import CSkillStep
+
+    step = CSkillStep(env, threads=1)
+    renderer = mujoco.Renderer(env.model, height=size[1], width=size[0])
+    cam = camera(view)
+    frames, captions, count = [], [], [0]
+    scratch = mujoco.MjData(env.model)
+    batch = jax.tree.map(lambda x: jnp.asarray(x)[None], state)
+    try:
+        for n, skill in enumerate(int(k) for k in skill_ids):
+            if skill < 0:
+                continue
+            caption = f"{title}{n + 1}/{len(skill_ids)} {manip.skill_name(skill)}"
+
+            poses = []
+
+            def grab(m, d):  # on the step's worker thread: keep the pose, render on this thread (GL context)
+                count[0] += 1
+                if count[0] % every == 0:
+                    poses.append(d.qpos.copy())
+
+            batch, info = step(batch, jnp.asarray([skill], jnp.int32), after=grab)
+            for q in poses:
+                scratch.qpos[:] = q
+                mujoco.mj_kinematics(env.model, scratch)
+                renderer.update_scene(scratch, cam)
+                frames.append(renderer.render().copy())
+                captions.append(caption)
+            tail = len(captions[-HOLD_FRAMES:])
+            ok = "done" if bool(info.success[0]) else "failed"
+            captions[-tail:] = [f"{caption}: {ok}"] * tail
+        if frames:  # hold the final scene
+            frames += [frames[-1]] * (2 * HOLD_FRAMES)
+            captions += [f"{title}end"] * (2 * HOLD_FRAMES)
+    finally:
+        renderer.close()
+    return frames, captions
+
+
 def write_gif(path: str, frames: list, captions: list, frame_ms: int) -> None:
     """Captioned frames as a looping GIF."""
     images = []

@@ -98,3 +98,27 @@ def tsne(path, method, folder, shard: int, task: str, n: int = 1000) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def episode_gif(path, env, starts, eps, task: str, size=(240, 180), every: int = 20) -> str:
+    """A GIF of the first solved episode (C MuJoCo offscreen render); says why when there is none or
+    no GL context opens here."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import jax
+
+    from experiments import gif_manip
+
+    ok = np.flatnonzero(np.asarray(eps.success) & (np.asarray(eps.skills_used) > 0))
+    if not ok.size:
+        return "no solved episode"
+    i = int(ok[0])
+    state = jax.tree.map(lambda x: np.asarray(x)[i], starts)
+    try:
+        frames, captions = gif_manip.record_episode(env, state, np.asarray(eps.skills)[:, i], size, every,
+                                                    title=f"{task} VFS-MB ep {i}: ")
+    except Exception as e:  # no EGL / OSMesa here
+        return f"not rendered ({type(e).__name__}: {e})"
+    gif_manip.write_gif(str(path), frames, captions, frame_ms=round(every * float(env.model.opt.timestep) * 1000))
+    return str(path)

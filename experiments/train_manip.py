@@ -13,6 +13,7 @@ scenes with semantic goals whose goal scenes the scripted solver reached (`envs.
 import argparse
 import dataclasses
 import functools
+import json
 import pathlib
 import sys
 import time
@@ -30,7 +31,7 @@ from experiments import train_manip_critics as TC
 from vfs_jax.data import shards as S
 from vfs_jax.mb import mpc
 from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
-from vfs_jax.mb.planners import PlannerConfig, make_plan
+from vfs_jax.mb.planners import COSTS, PlannerConfig, make_plan
 from vfs_jax.run import Run, run_chunks, write_json
 
 HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}  # the paper's H
@@ -162,6 +163,7 @@ def main(argv=None):
     ap.add_argument("--tasks", default="Tabletop-O5,Tabletop-O10")
     ap.add_argument("--methods", default=",".join(manip_methods.METHODS))
     ap.add_argument("--planners", default="random,cem,mppi")
+    ap.add_argument("--cost", choices=COSTS, default="final", help="planner cost: final (paper), min or sum")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
                     help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
     ap.add_argument("--out", default=None)
@@ -208,12 +210,13 @@ def main(argv=None):
             info["models"][name] = minfo
             goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
             for k in planners:
-                cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon,
+                cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon, cost=a.cost,
                                     iterations=1 if k == "random" else p.iterations)
                 eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
                                jax.random.PRNGKey(5), 2 * horizon, backend)
                 ok = np.asarray(eps.success)
-                rows.append({"task": task, "method": name, "planner": k, "success": float(ok.mean()), "n": int(ok.size),
+                rows.append({"task": task, "method": name, "planner": k, "cost": a.cost, "success": float(ok.mean()),
+                             "n": int(ok.size),
                              "ci95": wilson(int(ok.sum()), ok.size), "success_first20": float(ok[:20].mean()),
                              "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
                              "by_goal_kind": {g: float(ok[kinds == i].mean()) if (kinds == i).any() else None
@@ -221,6 +224,7 @@ def main(argv=None):
                 print(rows[-1], file=sys.stderr)
                 if name == "VFS" and k == planners[0]:
                     manip_figures.value_trace(results / f"value_trace_{task}.png", eps, 0, task)
+                    info["gif"] = manip_figures.episode_gif(results / f"episode_{task}.gif", env, starts, eps, task)
             if name == "VFS":
                 manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
         extra[task] = info
@@ -230,7 +234,16 @@ def main(argv=None):
                                                                  *(sys.argv[1:] if argv is None else argv)]),
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
                "paper": runinfo.paper_table("table3_manipulation_success")}
-    write_json(results / "table3.json", payload)
+    old = results / "table3.json"
+    if old.exists():  # keep the other tasks' rows of an earlier run of this preset (one task per call is allowed)
+        prev = json.loads(old.read_text())
+        if prev.get("preset") == p.name:
+            keep = [r for r in prev["rows"] if r["task"] not in tasks]
+            payload["rows"] = keep + rows
+            payload["tasks"] = {**{t: v for t, v in prev["tasks"].items() if t not in tasks}, **extra}
+            payload["earlier_runs"] = [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] \
+                if keep else []
+    write_json(old, payload)
     (results / "table3.md").write_text(manip_figures.table3_md(payload))
     print(f"-> {results}/table3.json, table3.md", file=sys.stderr)
     return payload

@@ -58,8 +58,9 @@ class CSkillStep:
             m = self._local.model = copy.copy(self.phys.model)
         return m
 
-    def _run(self, start: dict, actions: np.ndarray) -> dict:
-        """The 14 control steps of one skill on C MuJoCo from one state's numpy fields."""
+    def _run(self, start: dict, actions: np.ndarray, after=None) -> dict:
+        """The 14 control steps of one skill on C MuJoCo from one state's numpy fields; `after(m, d)`, if
+        given, runs after every physics step (e.g. to render a frame)."""
         m = self._model()
         m.eq_data[:] = start["weld"]
         d = mujoco.MjData(m)
@@ -79,12 +80,14 @@ class CSkillStep:
             elif not on:
                 held = -1
             d.eq_active[:] = np.arange(core.N_OBJECTS) == held
-            reference.step(m, d, np.asarray(act, np.float64), self.phys.substeps)
+            reference.step(m, d, np.asarray(act, np.float64), self.phys.substeps,
+                           None if after is None else (lambda _i: after(m, d)))
             held_seq[t] = held
         return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(), "time": d.time,
                 "weld": weld, "held": held, "held_seq": held_seq}
 
-    def __call__(self, states: core.State, skill_ids) -> tuple[core.State, skills.SkillInfo]:
+    def __call__(self, states: core.State, skill_ids, after=None) -> tuple[core.State, skills.SkillInfo]:
+        """`after(model, data)` (optional) runs after every physics step of every skill, on its thread."""
         skill_ids = jnp.asarray(skill_ids, jnp.int32)
         n = skill_ids.shape[0]
         bg, actions = self._plan(states, skill_ids)
@@ -93,7 +96,7 @@ class CSkillStep:
                                "weld": states.weld, "held": states.held, "present": states.present,
                                "ran": bg.ran, "actions": actions})
         one = lambda i: {k: v[i] for k, v in host.items()}
-        runs = list(self._pool.map(lambda i: self._run(one(i), host["actions"][i]) if host["ran"][i] else None,
+        runs = list(self._pool.map(lambda i: self._run(one(i), host["actions"][i], after) if host["ran"][i] else None,
                                    range(n)))
         keep = lambda i, k: runs[i][k] if runs[i] is not None else host[k][i]
         cols = {k: np.stack([keep(i, k) for i in range(n)]) for k in ("qpos", "qvel", "ctrl", "time", "weld", "held")}

@@ -39,3 +39,16 @@ def test_gif_frames_follow_the_mjx_execution(tmp_path):
     path = tmp_path / "a.gif"
     gif_manip.write_gif(str(path), frames, captions, frame_ms=200)
     assert path.stat().st_size > 1000
+
+
+def test_record_episode_renders_the_c_skill_step():
+    env = manip.make("Tabletop-O5")
+    if not _gl_ok(env.model):
+        pytest.skip("no OpenGL context for mujoco.Renderer (MUJOCO_GL)")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    skill = int(manip.skills.random_valid_skill(jax.random.PRNGKey(1), state.present))
+    frames, captions = gif_manip.record_episode(env, state, [-1, skill], (64, 48), every=20)
+    steps = manip.skills.CONTROL_STEPS * env.config.substeps // 20
+    assert len(frames) == len(captions) == steps + 2 * gif_manip.HOLD_FRAMES  # the no-op adds no frames
+    assert captions[0].startswith("2/2 MoveANearB(") and captions[steps - 1].endswith(("done", "failed"))
+    assert np.abs(frames[0].astype(int) - frames[steps - 1].astype(int)).max() > 50
