@@ -27,11 +27,12 @@ def table3_md(payload: dict) -> str:
              "| method | planner | " + " | ".join(f"{c} ours (95% CI) [first 20]" for c in cols) + " | "
              + " | ".join(f"{c} paper" for c in cols) + " |",
              "|---|---|" + "---|" * (2 * len(cols))]
-    keys = sorted({(r["method"], r["planner"]) for r in payload["rows"]}, key=lambda k: (k[0], k[1]))
-    for method, planner in keys:
+    cost = lambda r: r.get("cost", "final")
+    keys = sorted({(r["method"], r["planner"], cost(r)) for r in payload["rows"]})
+    for method, planner, c_ in keys:
         cells = []
         for c in cols:
-            r = [x for x in payload["rows"] if x["method"] == method and x["planner"] == planner
+            r = [x for x in payload["rows"] if (x["method"], x["planner"], cost(x)) == (method, planner, c_)
                  and x["task"].endswith(c)]
             if not r:
                 cells.append("not run")
@@ -39,10 +40,12 @@ def table3_md(payload: dict) -> str:
             lo, hi = r[0]["ci95"]
             cells.append(f"{r[0]['success']:.2f} ({lo:.2f}-{hi:.2f}) [{r[0]['success_first20']:.2f}], n={r[0]['n']}")
         ref = paper["rows"].get(method, [None] * len(cols))
-        lines.append(f"| {method} | {planner} | " + " | ".join(cells) + " | "
+        lines.append(f"| {method} | {planner}, cost {c_} | " + " | ".join(cells) + " | "
                      + " | ".join("-" if v is None else f"{v:.2f}" for v in ref) + " |")
     lines += ["", "Paper rows not run here: " + ", ".join(k for k in paper["rows"]
-                                                         if k not in {m for m, _ in keys}) + ".", ""]
+                                                         if k not in {m for m, _, _ in keys}) + ".", "",
+              "Cost `final` is the paper's ||x_H - x_g||^2; `sum` sums the score along the sequence (prefers "
+              "reaching the goal early). Oracle State scores object positions against the goal scene's.", ""]
     for task, info in payload["tasks"].items():
         reach = ", ".join(f"{k} {v['reached']}/{v['tried']}" for k, v in info["solver_reach"].items())
         lines.append(f"- {task}: H = {info['horizon']}, budget {info['budget']} skills, {info['episodes']} episodes; "

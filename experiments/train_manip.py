@@ -13,6 +13,7 @@ scenes with semantic goals whose goal scenes the scripted solver reached (`envs.
 import argparse
 import dataclasses
 import functools
+import hashlib
 import json
 import pathlib
 import sys
@@ -85,13 +86,20 @@ def transitions(method, folder, shards) -> Transitions:
     return Transitions(cat(xs), cat(os_), cat(xn))
 
 
-def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int):
+def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int, critics_run=None):
+    """Train (or resume, or reload) the method's one-step model; `critics_run` (the VFS critics' config and
+    last history entry) binds a VFS model to the critics whose Z it learned."""
     fit = ModelFit(p.model, method.model)
     train = transitions(method, data, range(n_train))
     test = transitions(method, data, range(n_train, n))
     config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
-              "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train}
-    run = Run(out / "models" / method.name.replace(" ", "_"), config)
+              "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train,
+              "critics": critics_run if method.name == "VFS" else None}
+    folder = method.name.replace(" ", "_")
+    if config["critics"] is not None:  # new critics, new folder: the model is never resumed over another Z
+        tag = json.dumps(config["critics"], sort_keys=True, default=str).encode()
+        folder += "-" + hashlib.sha1(tag).hexdigest()[:8]
+    run = Run(out / "models" / folder, config)
     init = jax.jit(fit.init)
     chunk = functools.partial(jax.jit(fit.chunk), data=train)
     st, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(1)), chunk, p.chunks, f"model {method.name} ({p.name})",
@@ -206,7 +214,8 @@ def main(argv=None):
         for name in methods:
             method = manip_methods.make(name, critics, cparams, p.hidden, image_channels=p.image_channels,
                                         image_hidden=p.image_hidden)
-            params, minfo = train_model(p, method, task, data, out, n_train, n)
+            params, minfo = train_model(p, method, task, data, out, n_train, n,
+                                        {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None})
             info["models"][name] = minfo
             goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
             for k in planners:
@@ -235,10 +244,10 @@ def main(argv=None):
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
                "paper": runinfo.paper_table("table3_manipulation_success")}
     old = results / "table3.json"
-    if old.exists():  # keep the other tasks' rows of an earlier run of this preset (one task per call is allowed)
+    if old.exists():  # keep an earlier run's rows of other tasks or another cost (one task or cost per call)
         prev = json.loads(old.read_text())
         if prev.get("preset") == p.name:
-            keep = [r for r in prev["rows"] if r["task"] not in tasks]
+            keep = [r for r in prev["rows"] if r["task"] not in tasks or r.get("cost", "final") != a.cost]
             payload["rows"] = keep + rows
             payload["tasks"] = {**{t: v for t, v in prev["tasks"].items() if t not in tasks}, **extra}
             payload["earlier_runs"] = [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] \

@@ -44,7 +44,7 @@ class Preset:
 
 PRESETS = {
     "smoke": Preset("smoke", FitConfig(batch=8, updates_per_chunk=5, aux_weight=0.3), 2, channels=(8, 8), hidden=16),
-    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200, aux_weight=0.3), 40, channels=(16, 32, 32),
+    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200, aux_weight=0.3), 50, channels=(16, 32, 32),
                   hidden=64),
     "full": Preset("full", FitConfig(batch=256, updates_per_chunk=500, aux_weight=0.3), 40, channels=(32, 64, 64),
                    hidden=128),

@@ -30,7 +30,8 @@ def test_smoke_writes_table3_and_figures(smoke):
     for name, m in info["models"].items():
         assert m["history"][-1]["loss"] < m["history"][0]["loss"] * 1.5, name
     md = (res / "table3.md").read_text()
-    assert "SMOKE" in md and "| VFS | random |" in md and "1.00" in md  # the paper's VFS O5 number beside ours
+    assert "SMOKE" in md and "| VFS | random, cost final |" in md
+    assert "1.00" in md  # the paper's VFS O5 number beside ours
     for png in ("value_trace_Tabletop-O5.png", "tsne_Tabletop-O5.png"):
         assert (res / png).stat().st_size > 1000
     assert payload["rows"] == table["rows"]

@@ -65,3 +65,26 @@ def test_a_nan_target_is_reported_and_not_trained_on():
     assert int(ms["nan_step"]) == 0
     chex.assert_trees_all_close(out.params, fs.params)
 
+
+
+def test_keypoint_supervision_is_a_finite_scalar_and_lowest_at_the_truth():
+    from vfs_jax.repr.image_critics import cell_centres
+
+    np.testing.assert_allclose(np.asarray(cell_centres(4, 4))[[0, -1]], [[-1, -1], [1, 1]], atol=1e-6)
+    critics = ImageCritics(image_size=16, channels=(4, 4), hidden=8)
+    params = critics.init(jax.random.PRNGKey(0))
+    obs = CameraObs(jnp.zeros((2, 16, 16, 3), jnp.uint8), jnp.full((2, 16, 16), 900, jnp.uint16))
+    where = jnp.zeros((2, 10, 3)).at[:, :, 2].set(1.0)
+    loss = critics.supervision(params, obs, where)
+    assert loss.shape == () and bool(jnp.isfinite(loss))
+    fit = ValueFit(FitConfig(batch=2, updates_per_chunk=30, lr=1e-2, aux_weight=1.0), critics)
+    target = jnp.zeros((2, 90))
+    fs, _ = jax.jit(fit.chunk)(fit.init(jax.random.PRNGKey(0)), Dataset(obs, target, jnp.ones((2, 90)), where))
+    assert float(critics.supervision(fs.params, obs, where)) < float(loss)
+    dense = ImageCritics(image_size=16, channels=(4,), hidden=8, head="dense")
+    try:
+        dense.supervision(dense.init(jax.random.PRNGKey(0)), obs, where)
+    except ValueError as e:
+        assert "keypoints" in str(e)
+    else:
+        raise AssertionError("the dense head accepted keypoint supervision")

@@ -66,12 +66,7 @@ class _Keypoints(nn.Module):
         pos = att.T @ cell_centres(w, size)  # [n, 2]: (row, column) in [-1, 1]
         feat = att.T @ x.reshape(w * h, -1)  # [n, C]: the features where each object is
         present = nn.Dense(1, name="present")(jnp.concatenate([feat, logit.max(0)[:, None]], -1))  # [n, 1]
-        pair = _Pairs(self.hidden, self.n_objects)(pos * w, present)
-        a, b = _pairs(self.n_objects)
-        # V = P(A on the table) P(B on the table) P(success | both): an absent object's skills read ~0 by design
-        logp = jax.nn.log_sigmoid(pair) + jax.nn.log_sigmoid(present[a, 0]) + jax.nn.log_sigmoid(present[b, 0])
-        logp = jnp.minimum(logp, -1e-6)
-        return logp - jnp.log(-jnp.expm1(logp)), logit, present[:, 0]  # as log-odds
+        return _Pairs(self.hidden, self.n_objects)(pos * w, present), logit, present[:, 0]
 
 
 def cell_centres(cells: int, size: int) -> jax.Array:
