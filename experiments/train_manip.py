@@ -171,7 +171,7 @@ def main(argv=None):
     ap.add_argument("--tasks", default="Tabletop-O5,Tabletop-O10")
     ap.add_argument("--methods", default=",".join(manip_methods.METHODS))
     ap.add_argument("--planners", default="random,cem,mppi")
-    ap.add_argument("--cost", choices=COSTS, default="final", help="planner cost: final (paper), min or sum")
+    ap.add_argument("--cost", default="final", help="planner costs, comma-separated: final (paper), min, sum")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
                     help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
     ap.add_argument("--out", default=None)
@@ -179,7 +179,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     backend = a.backend or ("c" if jax.default_backend() == "cpu" else "mjx")
-    tasks, methods, planners = (x.split(",") for x in (a.tasks, a.methods, a.planners))
+    tasks, methods, planners, costs = (x.split(",") for x in (a.tasks, a.methods, a.planners, a.cost))
+    for c in costs:
+        if c not in COSTS:
+            ap.error(f"--cost: unknown cost {c!r}; allowed: {', '.join(COSTS)}")
     for t in tasks:
         if t not in manip.NAMES:
             ap.error(f"--tasks: unknown task {t!r}; allowed: {', '.join(manip.NAMES)}")
@@ -199,10 +202,12 @@ def main(argv=None):
         out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
         cp = TC.PRESETS[p.name]
         data = TC.ensure_data(task, p.name, out / "data" if p.name == "smoke" else None)
-        fitted = TC.fit(cp, task, "image", data, out / "critics" / "image")
+        fitted, crit = (None, None, [], None, None, None), {"held_out": None, "bars_met": None}
+        if "VFS" in methods:  # only VFS reads the critics
+            fitted = TC.fit(cp, task, "image", data, out / "critics" / "image")
+            crit = TC.report(cp, task, "image", data, fitted, results / f"critics_{task}", "python -m experiments."
+                             f"train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)
         critics, cparams = fitted[:2]
-        crit = TC.report(cp, task, "image", data, fitted, results / f"critics_{task}", "python -m "
-                         f"experiments.train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)
         env = manip.make(task)
         step = CSkillStep(env) if backend == "c" else jax.jit(jax.vmap(env.step))
         n = S.complete_shards(data)
@@ -218,22 +223,28 @@ def main(argv=None):
                                         {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None})
             info["models"][name] = minfo
             goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
-            for k in planners:
-                cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon, cost=a.cost,
-                                    iterations=1 if k == "random" else p.iterations)
-                eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
-                               jax.random.PRNGKey(5), 2 * horizon, backend)
-                ok = np.asarray(eps.success)
-                rows.append({"task": task, "method": name, "planner": k, "cost": a.cost, "success": float(ok.mean()),
-                             "n": int(ok.size),
-                             "ci95": wilson(int(ok.sum()), ok.size), "success_first20": float(ok[:20].mean()),
-                             "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
-                             "by_goal_kind": {g: float(ok[kinds == i].mean()) if (kinds == i).any() else None
-                                              for i, g in enumerate(goals.GOAL_KINDS)}})
-                print(rows[-1], file=sys.stderr)
-                if name == "VFS" and k == planners[0]:
-                    manip_figures.value_trace(results / f"value_trace_{task}.png", eps, 0, task)
-                    info["gif"] = manip_figures.episode_gif(results / f"episode_{task}.gif", env, starts, eps, task)
+            best = None
+            for cost in costs:
+                for k in planners:
+                    cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon, cost=cost,
+                                        iterations=1 if k == "random" else p.iterations)
+                    eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
+                                   jax.random.PRNGKey(5), 2 * horizon, backend)
+                    ok = np.asarray(eps.success)
+                    rows.append({"task": task, "method": name, "planner": k, "cost": cost, "success": float(ok.mean()),
+                                 "n": int(ok.size), "ci95": wilson(int(ok.sum()), ok.size),
+                                 "success_first20": float(ok[:20].mean()),
+                                 "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
+                                 "by_goal_kind": {g: float(ok[kinds == i].mean()) if (kinds == i).any() else None
+                                                  for i, g in enumerate(goals.GOAL_KINDS)}})
+                    print(rows[-1], file=sys.stderr)
+                    if name == "VFS" and (best is None or ok.mean() > best[0]):
+                        best = (ok.mean(), eps, f"{k}, cost {cost}")
+            if best is not None:  # the figures of VFS's best planner
+                solved = np.flatnonzero(np.asarray(best[1].success) & (np.asarray(best[1].skills_used) > 0))
+                manip_figures.value_trace(results / f"value_trace_{task}.png", best[1], int(solved[0]) if solved.size
+                                          else 0, f"{task} ({best[2]})")
+                info["gif"] = manip_figures.episode_gif(results / f"episode_{task}.gif", env, starts, best[1], task)
             if name == "VFS":
                 manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
         extra[task] = info
@@ -247,7 +258,7 @@ def main(argv=None):
     if old.exists():  # keep an earlier run's rows of other tasks or another cost (one task or cost per call)
         prev = json.loads(old.read_text())
         if prev.get("preset") == p.name:
-            keep = [r for r in prev["rows"] if r["task"] not in tasks or r.get("cost", "final") != a.cost]
+            keep = [r for r in prev["rows"] if r["task"] not in tasks or r.get("cost", "final") not in costs]
             payload["rows"] = keep + rows
             payload["tasks"] = {**{t: v for t, v in prev["tasks"].items() if t not in tasks}, **extra}
             payload["earlier_runs"] = [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] \
