@@ -10,8 +10,12 @@ scenes with semantic goals whose goal scenes the scripted solver reached (`envs.
 `<results>/table3.json` and `.md` (ours beside the paper's), a value-trace PNG and a t-SNE PNG of Z.
 """
 
-import argparse
-import dataclasses
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # the episode GIF renders offscreen; read when mujoco is imported
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import functools
 import hashlib
 import json
@@ -255,12 +259,14 @@ def main(argv=None):
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
                "paper": runinfo.paper_table("table3_manipulation_success")}
     old = results / "table3.json"
-    if old.exists():  # keep an earlier run's rows of other tasks or another cost (one task or cost per call)
+    if old.exists():  # keep an earlier run's rows that this run did not redo (any task, method, planner, cost)
         prev = json.loads(old.read_text())
         if prev.get("preset") == p.name:
-            keep = [r for r in prev["rows"] if r["task"] not in tasks or r.get("cost", "final") not in costs]
+            key = lambda r: (r["task"], r["method"], r["planner"], r.get("cost", "final"))
+            ran = {key(r) for r in rows}
+            keep = [r for r in prev["rows"] if key(r) not in ran]
             payload["rows"] = keep + rows
-            payload["tasks"] = {**{t: v for t, v in prev["tasks"].items() if t not in tasks}, **extra}
+            payload["tasks"] = {**prev["tasks"], **{t: {**prev["tasks"].get(t, {}), **v} for t, v in extra.items()}}
             payload["earlier_runs"] = [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] \
                 if keep else []
     write_json(old, payload)

@@ -43,8 +43,9 @@ def test_rerun_reuses_data_critics_and_models(smoke):
     first = payload["tasks"]["Tabletop-O5"]
     assert again["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == first["models"]["VFS"]["history"]
     assert again["tasks"]["Tabletop-O5"]["critics_held_out"] == first["critics_held_out"]
-    same = [r for r in payload["rows"] if r["method"] == "VFS" and r["planner"] == "random"]
-    assert [r["success"] for r in again["rows"]] == [r["success"] for r in same]
+    pick = lambda rows: [r for r in rows if r["method"] == "VFS" and r["planner"] == "random"]
+    assert len(pick(again["rows"])) == 1 and pick(again["rows"]) == pick(payload["rows"])
+    assert len(again["rows"]) == len(payload["rows"])  # the other rows of the first run are kept
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):
