@@ -79,7 +79,7 @@ def test_cem_and_mppi_beat_random_shooting_on_a_combination_lock():
 
 
 @pytest.mark.parametrize("kw, field", [({"kind": "bogus"}, "kind"), ({"candidates": 0}, "candidates"),
-                                       ({"elites": 60}, "elites"), ({"cost": "sum"}, "cost"),
+                                       ({"elites": 60}, "elites"), ({"cost": "mean"}, "cost"),
                                        ({"smoothing": 0.0}, "smoothing")])
 def test_config_errors_name_the_field(kw, field):
     with pytest.raises(ValueError, match=field):

@@ -21,6 +21,7 @@ from tqdm import tqdm
 import envs.manip as manip
 from envs.manip import skills as mskills
 from envs.manip.cskill import CSkillStep
+from vfs_jax import checks
 from vfs_jax.data import shards as S
 from vfs_jax.run import write_json
 
@@ -42,10 +43,7 @@ class CollectConfig:
             raise ValueError(f"CollectConfig.task must be one of {manip.NAMES}, got {self.task!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"CollectConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
-        for name in ("trajectories", "chain", "shards"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"CollectConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "trajectories", "chain", "shards")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"CollectConfig.gamma must be in (0, 1], got {self.gamma}")
 

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from vfs_jax import checks
 from vfs_jax.nets import Conv3x3
 from vfs_jax.rl import guard
 
@@ -118,10 +119,7 @@ class ModelConfig:
     max_grad_norm: float = 10.0
 
     def __post_init__(self):
-        for name in ("batch", "updates_per_chunk"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"ModelConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "batch", "updates_per_chunk")
         if not self.lr > 0 or not self.max_grad_norm > 0:
             raise ValueError(f"ModelConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
 

@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from vfs_jax import checks
+
 KINDS = ("random", "cem", "mppi")
 COSTS = ("final", "min", "sum")
 
@@ -36,10 +38,7 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.kind must be one of {KINDS}, got {self.kind!r}")
         if self.cost not in COSTS:
             raise ValueError(f"PlannerConfig.cost must be one of {COSTS}, got {self.cost!r}")
-        for name in ("candidates", "horizon", "iterations", "elites"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"PlannerConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "candidates", "horizon", "iterations", "elites")
         if self.elites > self.candidates:
             raise ValueError(f"PlannerConfig.elites ({self.elites}) must be <= candidates ({self.candidates})")
         if not self.temperature > 0 or not 0 < self.smoothing <= 1:

@@ -19,6 +19,7 @@ import optax
 from flax import struct
 
 from envs.maze import core
+from vfs_jax import checks
 from vfs_jax.nets import NAV_ACTIONS
 from vfs_jax.rl import guard
 from vfs_jax.skills import oracle
@@ -48,10 +49,7 @@ class A2CConfig:
     refresh_every: int = 8  # updates between walker steps of the start-state pool
 
     def __post_init__(self):
-        for name in ("n_envs", "updates_per_chunk", "refresh_every"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"A2CConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "n_envs", "updates_per_chunk", "refresh_every")
         for name in ("gamma", "gae_lambda"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"A2CConfig.{name} must be in (0, 1], got {getattr(self, name)}")

@@ -29,6 +29,7 @@ import optax
 from flax import struct
 
 from envs.maze.autoreset import AutoReset, AutoResetState
+from vfs_jax import checks
 from vfs_jax.rl import guard, replay
 from vfs_jax.skills.executor import execute
 from vfs_jax.vfs import skill_obs
@@ -59,10 +60,7 @@ class DDQNConfig:
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
 
     def __post_init__(self):
-        for name in ("n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"DDQNConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter")
         if self.learning_starts < 0:
             raise ValueError(f"DDQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
         if self.discount not in DISCOUNTS:

@@ -16,6 +16,7 @@ import optax
 from flax import struct
 
 from envs.maze import constants as C
+from vfs_jax import checks
 from vfs_jax.nets import agent_pose
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl import guard
@@ -113,10 +114,7 @@ class CriticConfig:
     achieved_coef: float = 1.0  # weight of the map losses from the executions' outcomes (CriticTrainer.loss)
 
     def __post_init__(self):
-        for name in ("batch", "updates_per_chunk", "refresh_every"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"CriticConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "batch", "updates_per_chunk", "refresh_every")
         if self.lr <= 0:
             raise ValueError(f"CriticConfig.lr must be > 0, got {self.lr}")
         for name in ("aux_coef", "achieved_coef"):

@@ -18,6 +18,7 @@ import numpy as np
 import optax
 from flax import struct
 
+from vfs_jax import checks
 from vfs_jax.rl import guard
 
 
@@ -58,10 +59,7 @@ class FitConfig:
     aux_weight: float = 0.0  # weight of `critics.supervision(params, obs, aux)` (0: pure policy evaluation)
 
     def __post_init__(self):
-        for name in ("batch", "updates_per_chunk"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"FitConfig.{name} must be a positive int, got {v!r}")
+        checks.positive_ints(self, "batch", "updates_per_chunk")
         if self.aux_weight < 0:
             raise ValueError(f"FitConfig.aux_weight must be >= 0, got {self.aux_weight}")
         if self.lr <= 0 or self.max_grad_norm <= 0:
