@@ -3,6 +3,7 @@
 import importlib.metadata as md
 import json
 import os
+import pathlib
 import platform
 import subprocess
 import time
@@ -51,11 +52,14 @@ def write_json(path: str | None, payload) -> None:
             json.dump(payload, f, indent=1)
 
 
-def paper_table(name: str) -> dict:
-    """One table of the project's copy of the paper's numbers (`results/paper_tables.json`)."""
-    import pathlib
+def paper_tables() -> dict:
+    """The project's copy of the paper's numbers (`results/paper_tables.json`)."""
+    return json.loads((pathlib.Path(__file__).resolve().parents[1] / "results" / "paper_tables.json").read_text())
 
-    tables = json.loads((pathlib.Path(__file__).resolve().parents[1] / "results" / "paper_tables.json").read_text())
+
+def paper_table(name: str) -> dict:
+    """One table of `paper_tables()`; a KeyError naming the tables there."""
+    tables = paper_tables()
     if name not in tables:
         raise KeyError(f"no table {name!r} in results/paper_tables.json; it has {sorted(tables)}")
     return tables[name]

@@ -37,6 +37,7 @@ from vfs_jax.data import shards as S
 from vfs_jax.mb import mpc
 from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
 from vfs_jax.mb.planners import COSTS, PlannerConfig, make_plan
+from vfs_jax.rl.evaluate import wilson
 from vfs_jax.run import Run, run_chunks, write_json
 
 HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}  # the paper's H
@@ -62,16 +63,6 @@ PRESETS = {
     "cpu": Preset("cpu", ModelConfig(batch=256, updates_per_chunk=250), 12, 100),
     "full": Preset("full", ModelConfig(batch=1024, updates_per_chunk=500), 40, 100),
 }
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
-    """The 95% Wilson interval of k successes in n."""
-    if n == 0:
-        return [0.0, 1.0]
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return [float(max(c - h, 0.0)), float(min(c + h, 1.0))]
 
 
 def transitions(method, folder, shards) -> Transitions:
@@ -116,8 +107,7 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
 def eval_tasks(env, step, n: int, seed: int = 2026):
     """Start scenes and goals whose goal scene the solver reached (goals already met at the start are
     skipped): (starts, must, goal states, kinds, per-kind solver reach counts)."""
-    sample = jax.jit(jax.vmap(env.sample_task))
-    met = jax.jit(jax.vmap(env.goal_reached))
+    sample, met = batched(env.sample_task), batched(env.goal_reached)
     keep, tried = [], {k: [0, 0] for k in goals.GOAL_KINDS}
     for r in range(8):
         starts, kind, must = sample(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), r), n))
@@ -138,30 +128,36 @@ def eval_tasks(env, step, n: int, seed: int = 2026):
     return starts, must, ends, kinds, {k: {"tried": v[0], "reached": v[1]} for k, v in tried.items()}
 
 
+@functools.lru_cache(maxsize=None)
+def batched(fn):
+    """jit(vmap(fn)), one per function (bound methods of one env compare equal), so nothing recompiles."""
+    return jax.jit(jax.vmap(fn))
+
+
+@functools.lru_cache(maxsize=None)
 def make_observe(env, method):
-    render = jax.jit(jax.vmap(env.render))
-    vec = jax.jit(jax.vmap(lambda s: env.observe(s).vector()))
+    """observe(states) -> (x, valid): camera, state vector and the method's features in one compiled call."""
 
     def observe(states):
-        rgb, depth = render(states)
+        rgb, depth = jax.vmap(env.render)(states)
         mm = jnp.clip(jnp.round(depth * 1000.0), 0, 65535).astype(jnp.uint16)
-        v = vec(states)
+        v = jax.vmap(lambda s: env.observe(s).vector())(states)
         x = method.features(rgb, mm, v)
         return x, method.valid(x, v)
 
-    return observe
+    return jax.jit(observe)
 
 
 def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget, backend="c"):
     """MPC over all episodes at once: the host loop over C MuJoCo skills, or (backend "mjx") the whole
     episode as one jitted `lax.scan` of plan, MJX skill, camera and critics (the accelerator path)."""
     plan = jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0))
-    met = jax.vmap(env.goal_reached)
+    met = batched(env.goal_reached)
     must_j = jnp.asarray(must)
     if backend == "mjx":
         episodes = jax.jit(mpc.make_scan(plan, make_observe(env, method), step, lambda s: met(s, must_j), budget))
         return episodes(params, starts, jnp.asarray(goal_x), key)[1]
-    plan, met = jax.jit(plan), jax.jit(met)
+    plan = jax.jit(plan)
     bar = tqdm(total=budget, desc=f"MPC {method.name} {planner.kind}", file=sys.stderr, leave=False)
     eps = mpc.run(plan, params, make_observe(env, method), step, lambda s: met(s, must_j), starts, jnp.asarray(goal_x),
                   key, budget, progress=lambda t, done: bar.update(1) or bar.set_postfix(solved=f"{done.mean():.2f}"))
@@ -213,7 +209,7 @@ def main(argv=None):
                              f"train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)
         critics, cparams = fitted[:2]
         env = manip.make(task)
-        step = CSkillStep(env) if backend == "c" else jax.jit(jax.vmap(env.step))
+        step = CSkillStep(env) if backend == "c" else batched(env.step)
         n = S.complete_shards(data)
         n_train = n - max(1, n // 10)
         horizon = (p.horizon or HORIZON)[task]
@@ -236,7 +232,7 @@ def main(argv=None):
                                    jax.random.PRNGKey(5), 2 * horizon, backend)
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost, "success": float(ok.mean()),
-                                 "n": int(ok.size), "ci95": wilson(int(ok.sum()), ok.size),
+                                 "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
                                  "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
                                  "by_goal_kind": {g: float(ok[kinds == i].mean()) if (kinds == i).any() else None

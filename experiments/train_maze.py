@@ -18,7 +18,6 @@ default runs/skills/<preset>; trained there first when missing), and their table
 import argparse
 import dataclasses
 import functools
-import json
 import pathlib
 import sys
 import time
@@ -38,7 +37,7 @@ from vfs_jax.run import Run, write_json
 from vfs_jax.skills import OraclePolicy, default_library
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PAPER = json.loads((ROOT / "results" / "paper_tables.json").read_text())
+PAPER = runinfo.paper_tables()
 TABLE1 = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S3R3",
           "KeyCorridor-S6R3", "KeyCorridorGoal-S3R3", "KeyCorridorGoal-S6R3")
 PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6": "MR6", "MultiRoom-N10-S4": "MR10",

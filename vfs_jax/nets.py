@@ -205,3 +205,16 @@ class PoseMaps(nn.Module):
         bias = lambda key, shape, dtype=jnp.float32: jnp.tile(jnp.array([-4.0, -4.0, 0.0], dtype), k)
         out = nn.Dense(3 * k, name="out", bias_init=bias)(z)
         return out.reshape(out.shape[:-1] + (k, 3))  # [..., W, H, 4, heads, 3]
+
+
+class MLP(nn.Module):
+    """Fully connected ReLU layers, then a linear output layer of `out` units."""
+
+    hidden: tuple[int, ...]
+    out: int
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        return nn.Dense(self.out)(x)

@@ -17,23 +17,14 @@ from dataclasses import dataclass
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import optax
+import numpy as np
 from flax import struct
 
 from vfs_jax import checks
-from vfs_jax.nets import Conv3x3
-from vfs_jax.rl import guard
-
-
-class _MLP(nn.Module):
-    hidden: tuple[int, ...]
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
+from vfs_jax.nets import MLP, Conv3x3
+from vfs_jax.repr.base import over_leading
+from vfs_jax.rl import minibatch
+from vfs_jax.rl.minibatch import FitState
 
 
 @dataclass(frozen=True)
@@ -53,11 +44,11 @@ class VectorModel:
         return (self.dim,)
 
     def init(self, key):
-        return _MLP(self.hidden, self.dim).init(key, jnp.zeros((self.dim + self.n_skills,)))
+        return MLP(self.hidden, self.dim).init(key, jnp.zeros((self.dim + self.n_skills,)))
 
     def __call__(self, params, x, o):
         inp = jnp.concatenate([x, jax.nn.one_hot(o, self.n_skills, dtype=x.dtype)], -1)
-        return x + _MLP(self.hidden, self.dim).apply(params, inp)
+        return x + MLP(self.hidden, self.dim).apply(params, inp)
 
 
 class _ImageNet(nn.Module):
@@ -98,10 +89,7 @@ class ImageModel:
         return self._net.init(key, jnp.zeros(self.shape), jnp.int32(0))
 
     def __call__(self, params, x, o):
-        lead = o.shape
-        flat_x = x.reshape((-1,) + self.shape)
-        out = jax.vmap(lambda a, b: self._net.apply(params, a, b))(flat_x, o.reshape(-1))
-        return out.reshape(lead + self.shape)
+        return over_leading(lambda t: self._net.apply(params, *t), (x, o), 0, lambda t: t[1])
 
 
 @struct.dataclass
@@ -124,15 +112,6 @@ class ModelConfig:
             raise ValueError(f"ModelConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
 
 
-@struct.dataclass
-class ModelState:
-    params: dict
-    opt_state: optax.OptState
-    key: jax.Array
-    updates: jax.Array
-    nan_step: jax.Array
-
-
 @dataclass(frozen=True)
 class ModelFit:
     """Mean-squared-error regression of x' on (x, o) over a `Transitions` dataset held in memory."""
@@ -141,33 +120,30 @@ class ModelFit:
     model: object  # VectorModel or ImageModel
 
     def _tx(self):
-        return optax.chain(optax.clip_by_global_norm(self.cfg.max_grad_norm), optax.adam(self.cfg.lr))
+        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm)
 
-    def init(self, key) -> ModelState:
-        k, key = jax.random.split(key)
-        params = self.model.init(k)
-        return ModelState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
+    def init(self, key) -> FitState:
+        return minibatch.init(self._tx(), self.model.init, key)
 
     def loss(self, params, x, o, x_next):
         return jnp.mean((self.model(params, x, o) - x_next) ** 2)
 
-    def update(self, ms: ModelState, data: Transitions):
-        key, k = jax.random.split(ms.key)
-        idx = jax.random.randint(k, (self.cfg.batch,), 0, data.o.shape[0])
-        loss, grads = jax.value_and_grad(self.loss)(ms.params, data.x[idx], data.o[idx], data.x_next[idx])
-        params, opt, nan = guard.apply(self._tx(), ms.params, ms.opt_state, grads, loss, ms.updates, ms.nan_step)
-        ms = ms.replace(params=params, opt_state=opt, key=key, updates=ms.updates + 1, nan_step=nan)
-        return ms, loss
+    def update(self, ms: FitState, data: Transitions):
+        return minibatch.step(self._tx(), ms, self.loss, data.o.shape[0], self.cfg.batch, (data.x, data.o, data.x_next))
 
-    def chunk(self, ms: ModelState, data: Transitions):
+    def chunk(self, ms: FitState, data: Transitions):
         """`updates_per_chunk` updates in one `lax.scan` (jit it)."""
         ms, losses = jax.lax.scan(lambda s, _: self.update(s, data), ms, None, length=self.cfg.updates_per_chunk)
         return ms, {"loss": losses.mean(), "nan_step": ms.nan_step, "updates": ms.updates}
 
+    def _sums(self, params, x, o, xn):
+        return jnp.sum((self.model(params, x, o) - xn) ** 2), jnp.sum((x - xn) ** 2)
+
     def evaluate(self, params, data: Transitions, batch: int = 1024) -> dict:
         """Held-out mean-squared error of the model and of the 'nothing changes' baseline x' = x."""
-        f = jax.jit(lambda x, o, xn: (jnp.sum((self.model(params, x, o) - xn) ** 2), jnp.sum((x - xn) ** 2)))
+        f = jax.jit(self._sums)
         n = data.o.shape[0]
-        tot = [f(data.x[i:i + batch], data.o[i:i + batch], data.x_next[i:i + batch]) for i in range(0, n, batch)]
-        size = n * int(jnp.prod(jnp.asarray(data.x.shape[1:])))
+        rows = lambda i: (data.x[i:i + batch], data.o[i:i + batch], data.x_next[i:i + batch])
+        tot = [f(params, *rows(i)) for i in range(0, n, batch)]
+        size = n * int(np.prod(data.x.shape[1:]))
         return {"mse": float(sum(t[0] for t in tot)) / size, "mse_identity": float(sum(t[1] for t in tot)) / size}

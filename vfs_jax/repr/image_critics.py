@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from vfs_jax.nets import Conv3x3
+from vfs_jax.nets import MLP, Conv3x3
 from vfs_jax.repr.base import over_leading, zero_loss
 
 N_SKILLS = 90
@@ -116,17 +116,6 @@ def _pairs(n: int):
     return jnp.asarray(a), jnp.asarray(b)
 
 
-class _MLP(nn.Module):
-    hidden: tuple[int, ...]
-    out: int
-
-    @nn.compact
-    def __call__(self, x):
-        for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
-
-
 def camera_input(obs: CameraObs) -> jax.Array:
     """f32[S, S, 4]: rgb in [0, 1] and depth in metres."""
     return jnp.concatenate([obs.rgb.astype(jnp.float32) / 255.0, obs.depth[..., None].astype(jnp.float32) / 1000.0], -1)
@@ -206,7 +195,7 @@ class StateCritics:
     def module(self):
         if self.head == "pairs":
             return _StatePairs(self.hidden[0])
-        return _MLP(self.hidden, self.dim)
+        return MLP(self.hidden, self.dim)
 
     def init(self, key):
         return self.module.init(key, jnp.zeros((self.state_dim,)))

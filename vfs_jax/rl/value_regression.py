@@ -19,7 +19,8 @@ import optax
 from flax import struct
 
 from vfs_jax import checks
-from vfs_jax.rl import guard
+from vfs_jax.rl import minibatch
+from vfs_jax.rl.minibatch import FitState
 
 
 def targets(closed: np.ndarray, skill: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,27 +67,16 @@ class FitConfig:
             raise ValueError(f"FitConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
 
 
-@struct.dataclass
-class FitState:
-    params: dict
-    opt_state: optax.OptState
-    key: jax.Array
-    updates: jax.Array
-    nan_step: jax.Array
-
-
 @dataclass(frozen=True)
 class ValueFit:
     cfg: FitConfig
     critics: object  # an Embed with `logits(params, obs)` (ImageCritics, StateCritics)
 
     def _tx(self):
-        return optax.chain(optax.clip_by_global_norm(self.cfg.max_grad_norm), optax.adam(self.cfg.lr))
+        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm)
 
     def init(self, key) -> FitState:
-        k_net, key = jax.random.split(key)
-        params = self.critics.init(k_net)
-        return FitState(params, self._tx().init(params), key, jnp.int32(0), jnp.int32(-1))
+        return minibatch.init(self._tx(), self.critics.init, key)
 
     def loss(self, params, obs, target, weight, aux=None):
         """Weighted cross-entropy (soft targets) [+ aux_weight x the critics' supervision], and the
@@ -100,14 +90,8 @@ class ValueFit:
         return ce, mae
 
     def update(self, fs: FitState, data: Dataset):
-        key, k = jax.random.split(fs.key)
-        idx = jax.random.randint(k, (self.cfg.batch,), 0, data.target.shape[0])
-        obs = jax.tree.map(lambda x: x[idx], data.obs)
-        aux = None if data.aux is None else data.aux[idx]
-        (loss, mae), grads = jax.value_and_grad(self.loss, has_aux=True)(fs.params, obs, data.target[idx],
-                                                                         data.weight[idx], aux)
-        params, opt, nan = guard.apply(self._tx(), fs.params, fs.opt_state, grads, loss, fs.updates, fs.nan_step)
-        fs = fs.replace(params=params, opt_state=opt, key=key, updates=fs.updates + 1, nan_step=nan)
+        fs, (loss, mae) = minibatch.step(self._tx(), fs, self.loss, data.target.shape[0], self.cfg.batch,
+                                         (data.obs, data.target, data.weight, data.aux), has_aux=True)
         return fs, {"loss": loss, "mae": mae}
 
     def chunk(self, fs: FitState, data: Dataset):
