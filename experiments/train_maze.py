@@ -60,12 +60,25 @@ class Preset:
     sweep: tuple[dict, ...]  # HParams values; the best on validation layouts is reported
     transfer: tuple[str, tuple[str, ...]] | None  # (source task, target tasks)
     results: str  # where the tables go
+    schedule: tuple[tuple[str, int, int], ...] = ()  # (task, chunks, eps_decay_iters) overrides per task
+
+    def for_task(self, task: str) -> "Preset":
+        """This preset with the task's own training length and exploration schedule, if it has one."""
+        for name, chunks, decay in self.schedule:
+            if name == task:
+                sweep = tuple({**c, "eps_decay_iters": decay} for c in self.sweep)
+                return dataclasses.replace(self, chunks=chunks, sweep=sweep, schedule=())
+        return self
 
 
 # The cpu preset's sweep: a first 4-config cpu run (lr 2.5e-4 / 1e-3 x gamma 0.9 / 0.99, results/maze_sweep4,
 # MultiRoom N2 and N4) chose lr 1e-3, gamma 0.9 on both, with gamma 0.99 unstable; so the compute goes to
 # longer training of the two configs around it.
 _SWEEP = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period": 500} for g in (0.9, 0.95))
+# The 7x7 KeyCorridors need more exploration than 20 chunks with epsilon falling over 1,000 iterations give
+# (oracle VFS 0.07 on KeyCorridor-S3R3): with 60 chunks and epsilon over 6,000 iterations, 2 seeds of
+# lr 1e-3 / gamma 0.9 reached 1.00 by chunk 35 (`docs/BENCHMARKS.md`, session 11). They are cheap to train.
+_LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3"))
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {
@@ -79,7 +92,8 @@ PRESETS = {
                   DDQNConfig(n_envs=32, iters_per_chunk=200, buffer_size=50_000, batch_size=128, learning_starts=2000,
                              updates_per_iter=4),
                   chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
-                  transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
+                  transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
+                  schedule=_LONG),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
                               learning_starts=5000, updates_per_iter=2),
@@ -146,6 +160,7 @@ class TaskRun:
 
     def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None,
                  critics: str = "oracle", policies: str = "oracle", skills_dir: str = ""):
+        preset = preset.for_task(task)
         self.p, self.task = preset, task
         self.env = M.make(task)
         self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir)
@@ -289,9 +304,10 @@ def main(argv=None):
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}
-        table1[task]["config"] = preset.sweep[best]
+        table1[task]["config"] = tr.p.sweep[best]
+        table1[task]["chunks"] = tr.p.chunks
         table1[task]["train_s"] = tr.train_s
-        sweep_log[task] = {"configs": list(preset.sweep), "validation_success": getattr(tr, "sweep_scores", None),
+        sweep_log[task] = {"configs": list(tr.p.sweep), "validation_success": getattr(tr, "sweep_scores", None),
                            "chosen": best}
         curves[task] = tr.history
         print(f"{task}: success {table1[task]['eps_0.05']['success']:.2f} (eps 0.05), "

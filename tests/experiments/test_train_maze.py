@@ -49,3 +49,13 @@ def test_other_config_and_corrupt_checkpoint_are_refused(tmp_path):
     with pytest.raises(CorruptCheckpoint, match="left untouched"):
         T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).train()
     assert all(p.read_bytes() == b"garbage" for p in files)  # never overwritten
+
+
+def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
+    from experiments.train_maze import PRESETS
+
+    cpu = PRESETS["cpu"]
+    kc = cpu.for_task("KeyCorridor-S3R3")
+    assert kc.chunks == 60 and all(c["eps_decay_iters"] == 6000 for c in kc.sweep)
+    assert [dict(c, eps_decay_iters=0) for c in kc.sweep] == [dict(c, eps_decay_iters=0) for c in cpu.sweep]
+    assert cpu.for_task("MultiRoom-N6") is cpu and cpu.chunks == 20

@@ -11,7 +11,7 @@ import pytest
 import envs.maze as M
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import replay
-from vfs_jax.rl.ddqn import DDQNConfig, Trainer, ddqn_targets, hparams
+from vfs_jax.rl.ddqn import DDQNConfig, Trainer, ddqn_targets, hparams, n_step_batch
 from vfs_jax.run import Run
 from vfs_jax.skills import OraclePolicy, Skill, default_library
 
@@ -29,6 +29,24 @@ def test_double_dqn_target_hand_example():
     y = ddqn_targets(q_online, q_target, jnp.array([0.0]), jnp.array([0.9]), jnp.array([False]),
                      mask=jnp.array([[True, False, True]]))
     np.testing.assert_allclose(y, [0.9 * 20.0])  # masked: action 2 is the online argmax
+
+
+def test_n_step_target_hand_example():
+    """Windows of three transitions, discount 0.5 each: the rewards sum to the window's end, or to the first
+    episode end, and the bootstrap starts from there."""
+    f = lambda *v: jnp.asarray(v, jnp.float32)
+    win = {"z": f([[0.0], [1.0], [2.0]], [[3.0], [4.0], [5.0]], [[6.0], [7.0], [8.0]]),
+           "a": jnp.array([[1, 2, 3], [4, 5, 6], [7, 8, 9]]), "r": f([1, 2, 4], [1, 2, 4], [1, 2, 4]),
+           "z2": f([[10.0], [11.0], [12.0]], [[13.0], [14.0], [15.0]], [[16.0], [17.0], [18.0]]),
+           "term": jnp.array([[False, False, False], [False, True, False], [False, False, False]]),
+           "trunc": jnp.array([[False, False, False], [False, False, False], [True, False, False]])}
+    out = n_step_batch(win, jnp.full((3, 3), 0.5))
+    np.testing.assert_allclose(out["r"], [1 + 0.5 * 2 + 0.25 * 4, 1 + 0.5 * 2, 1])
+    np.testing.assert_allclose(out["z2"][:, 0], [12, 14, 16])  # the last transition's next Z
+    assert np.asarray(out["term"]).tolist() == [False, True, False]  # truncation still bootstraps
+    np.testing.assert_allclose(out["disc"], [0.125, 0.25, 0.5])
+    np.testing.assert_allclose(out["z"][:, 0], [0, 3, 6])
+    assert np.asarray(out["a"]).tolist() == [1, 4, 7]
 
 
 class OneHot:
@@ -114,9 +132,21 @@ def test_vmapped_seeds_equal_separate_runs_and_same_seed_same_result(maze_traine
 
 
 @pytest.mark.parametrize("field,value", [("n_envs", 0), ("batch_size", -1), ("discount", "sometimes"),
-                                         ("loss", "l1"), ("hidden", ()), ("eps_end", 2.0)])
+                                         ("loss", "l1"), ("hidden", ()), ("eps_end", 2.0), ("n_step", 0)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"DDQNConfig.{field}|DDQNConfig needs 0 <= {field}"):
         DDQNConfig(**{field: value})
     with pytest.raises(ValueError, match="HParams.gamma"):
         hparams(gamma=1.5)
+
+
+def test_n_step_config_and_a_chunk_on_the_maze():
+    with pytest.raises(ValueError, match="DDQNConfig.buffer_size must be a multiple of n_envs"):
+        DDQNConfig(n_step=3, n_envs=64, buffer_size=100_001)
+    with pytest.raises(ValueError, match="DDQNConfig.learning_starts"):
+        DDQNConfig(n_step=3, n_envs=64, learning_starts=100)
+    cfg = dataclasses.replace(TINY, n_step=3, learning_starts=24)
+    tr = Trainer(cfg, M.make("MultiRoom-N2-S4"), OracleCritics(LIB), OraclePolicy(LIB), LIB)
+    hp = hparams(gamma=0.9)
+    ts, m = jax.jit(tr.chunk)(tr.init(jax.random.PRNGKey(0), hp), hp)
+    assert int(m["updates"]) > 0 and np.isfinite(float(m["loss"])) and int(m["nan_step"]) == -1

@@ -31,3 +31,18 @@ def test_sampling_is_uniform_over_written_slots():
     expected = 20_000 / 10
     chi2 = ((counts - expected) ** 2 / expected).sum()
     assert chi2 < 27.9  # chi-square, 9 dof, p = 0.001
+
+
+def test_windows_follow_one_stream_and_skip_unfinished_ones():
+    """Two envs written a row at a time: a window is one env's consecutive transitions, never reaching past
+    the newest row, and after wrap-around it starts no earlier than the oldest row still held."""
+    buf = replay.init(8, {"x": jnp.int32(0)})
+    for t in range(5):  # rows t = 0..4 of (env 0, env 1) = (10 t, 10 t + 1); row 0 is overwritten
+        buf = replay.add(buf, {"x": jnp.array([10 * t, 10 * t + 1])})
+    w = np.asarray(replay.sample_windows(buf, jax.random.PRNGKey(0), 500, 3, 2)["x"])
+    assert w.shape == (500, 3)
+    assert (np.diff(w, axis=1) == 10).all()  # one env, consecutive rows
+    starts = set(w[:, 0].tolist())
+    assert starts == {10, 11, 20, 21}  # rows 1 and 2: the windows from rows 3 and 4 would need rows 5, 6
+    with pytest.raises(ValueError, match="multiple of stride"):
+        replay.sample_windows(replay.init(7, {"x": jnp.int32(0)}), jax.random.PRNGKey(0), 1, 2, 2)

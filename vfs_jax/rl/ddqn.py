@@ -57,10 +57,18 @@ class DDQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.05
     action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat > 0
+    n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
 
     def __post_init__(self):
-        checks.positive_ints(self, "n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter")
+        checks.positive_ints(self, "n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter",
+                             "n_step")
+        if self.n_step > 1 and self.learning_starts < self.n_envs * self.n_step:
+            raise ValueError(f"DDQNConfig.learning_starts must be >= n_envs * n_step ({self.n_envs * self.n_step}) "
+                             f"when n_step > 1 (a window needs its successors written), got {self.learning_starts}")
+        if self.n_step > 1 and self.buffer_size % self.n_envs:
+            raise ValueError(f"DDQNConfig.buffer_size must be a multiple of n_envs ({self.n_envs}) when n_step > 1 "
+                             f"(each env's transitions sit n_envs slots apart), got {self.buffer_size}")
         if self.learning_starts < 0:
             raise ValueError(f"DDQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
         if self.discount not in DISCOUNTS:
@@ -126,6 +134,19 @@ def ddqn_targets(q_next_online, q_next_target, reward, discount, terminated, mas
     return reward + discount * (1.0 - terminated.astype(jnp.float32)) * v_next
 
 
+def n_step_batch(win: dict, disc: jax.Array) -> dict:
+    """One n-step transition per window of consecutive transitions (leaves [B, n, ...]; `disc` [B, n] is each
+    transition's discount): the discounted sum of rewards up to the window's end or the first episode end
+    (terminated or truncated), and from there z2, `term` and the product of discounts to bootstrap with."""
+    end = win["term"] | win["trunc"]
+    alive = jnp.cumprod(jnp.concatenate([jnp.ones_like(end[:, :1]), ~end[:, :-1]], axis=1), axis=1).astype(bool)
+    before = jnp.cumprod(jnp.concatenate([jnp.ones_like(disc[:, :1]), disc[:, :-1]], axis=1), axis=1)
+    last = alive.sum(1) - 1
+    at = lambda x: jnp.take_along_axis(x, last.reshape((-1,) + (1,) * (x.ndim - 1)), axis=1)[:, 0]
+    return {"z": win["z"][:, 0], "a": win["a"][:, 0], "r": (alive * before * win["r"]).sum(1),
+            "z2": at(win["z2"]), "term": at(win["term"]), "disc": at(before * disc)}
+
+
 def epsilon(cfg: DDQNConfig, hp: HParams, it):
     frac = jnp.clip(it / jnp.maximum(hp.eps_decay_iters, 1), 0.0, 1.0)
     return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
@@ -184,11 +205,20 @@ class Trainer:
                           envs=self.autoreset.reset(k_env, self.cfg.n_envs), key=key, iters=jnp.int32(0),
                           updates=jnp.int32(0), nan_step=jnp.int32(-1))
 
+    def _discount(self, k, gamma):
+        return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
+
     def loss(self, params, target, batch, gamma):
+        """Squared (or Huber) TD error of Q(z, a) against the Double-DQN target. `batch` holds one-step
+        transitions, or with `n_step` > 1 windows [B, n] of one env's consecutive transitions (`n_step_batch`)."""
         c = self.cfg
+        if c.n_step > 1:
+            batch = n_step_batch(batch, self._discount(batch["k"], gamma))
+            disc = batch["disc"]
+        else:
+            disc = self._discount(batch["k"], gamma)
         q = self.qnet.apply(params, batch["z"])
         q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
-        disc = gamma ** batch["k"].astype(jnp.float32) if c.discount == "per_step" else gamma
         mask = batch["z2"] > 0 if c.action_mask else None
         y = ddqn_targets(self.qnet.apply(params, batch["z2"]), self.qnet.apply(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
@@ -197,7 +227,9 @@ class Trainer:
         return per.mean(), q_sa.mean()
 
     def _update(self, ts: TrainState, hp: HParams, key):
-        batch = replay.sample(ts.buffer, key, self.cfg.batch_size)
+        c = self.cfg
+        batch = (replay.sample_windows(ts.buffer, key, c.batch_size, c.n_step, c.n_envs) if c.n_step > 1
+                 else replay.sample(ts.buffer, key, c.batch_size))
         (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma)
         finite = guard.finite(loss, grads)
         upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)

@@ -40,3 +40,20 @@ def sample(buf: Buffer, key: jax.Array, n: int) -> dict:
     """n transitions drawn uniformly (with replacement) from the filled slots."""
     idx = jax.random.randint(key, (n,), 0, jnp.maximum(buf.size, 1))
     return jax.tree.map(lambda d: d[idx], buf.data)
+
+
+def sample_windows(buf: Buffer, key: jax.Array, n: int, length: int, stride: int) -> dict:
+    """n windows of `length` consecutive transitions of one stream, each leaf [n, length, ...]. The buffer
+    must be written `stride` streams at a time (one row per env, `add` of a [stride] batch), so the next
+    transition of the stream at slot i is at slot i + stride; the capacity must be a multiple of `stride`.
+    A window's start is uniform over the transitions whose `length - 1` successors are written (and not yet
+    overwritten); where fewer are written, the windows start at the oldest slot. Episode ends inside a
+    window are the caller's to cut (e.g. at the first `term | trunc`)."""
+    cap = buf.capacity
+    if cap % stride:
+        raise ValueError(f"replay.sample_windows: capacity {cap} is not a multiple of stride {stride}")
+    span = stride * (length - 1)
+    oldest = (buf.pos - buf.size) % cap
+    u = jax.random.randint(key, (n,), 0, jnp.maximum(buf.size - span, 1))
+    idx = (oldest + u[:, None] + stride * jnp.arange(length)[None, :]) % cap
+    return jax.tree.map(lambda d: d[idx], buf.data)
