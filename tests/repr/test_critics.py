@@ -155,3 +155,34 @@ def test_conv3x3_equals_flax_conv():
         p = ref.init(jax.random.PRNGKey(0), x)
         chex.assert_trees_all_equal_shapes(p, mine.init(jax.random.PRNGKey(0), x))
         chex.assert_trees_all_close(mine.apply(p, x), ref.apply(p, x), atol=1e-5)
+
+
+def test_given_passable_is_the_walking_rule_of_the_faced_cell():
+    """`passable="given"`: at every pose, 1 exactly where the oracle's walking rule lets a forward move
+    through the faced cell (the agent's own cell read as empty); both readings of V agree with it."""
+    import dataclasses
+
+    import pytest
+
+    from envs.maze import constants as C
+    from envs.maze.grid import front_cells
+    from vfs_jax.nets import agent_pose
+    from vfs_jax.repr.critics import given_passable
+    from vfs_jax.skills.oracle import nav_passable
+
+    s = _states(6, seed=3)
+    obs = skill_obs(s)
+    got = np.asarray(jax.vmap(given_passable)(obs.image))
+    grid = s.grid.at[jnp.arange(6), s.agent_pos[:, 0], s.agent_pos[:, 1]].set(jnp.array([C.EMPTY, 0, 0], s.grid.dtype))
+    want = np.asarray(jax.vmap(lambda g: nav_passable(front_cells(g)))(grid)).astype(np.float32)
+    inside = np.zeros(got.shape[1:3], bool)
+    inside[1:-1, 1:-1] = True  # the border poses face outside (`roll` wraps there; walls never move)
+    np.testing.assert_array_equal(got[:, inside], want[:, inside])
+    assert 0 < got[:, inside].mean() < 1
+    c = LearnedCritics(LIB, passable="given")
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
+    back = jax.vmap(lambda o: c.value_maps(params, o)[agent_pose(o.image)])(obs)
+    fwd = jax.vmap(lambda o: dataclasses.replace(c, tol=None).at_agent(params, o))(obs)
+    np.testing.assert_allclose(np.asarray(fwd), np.asarray(back), atol=1e-4)
+    with pytest.raises(ValueError, match="LearnedCritics.passable"):
+        LearnedCritics(LIB, passable="sometimes")

@@ -13,6 +13,12 @@ Only the walking heads run value iteration; the others are V = max(a, gamma * l)
 soft maps the policies' "a + (1 - a) ..." sums small achieved probabilities along a path, and MultiRoom's
 large empty outside gave the GoTo(goal) head a flat V of ~0.18 everywhere (the mean return) instead
 of learning where the goal is.
+
+`passable="given"` (an option, measured in the README) replaces the learned passable map by the motion
+rule itself, read off the observed cells (`given_passable`: the walking skills' own rule,
+`skills.oracle.nav_passable`, of the cell each pose faces), as the turn / forward motion already is.
+Soft passable probabilities compound along a walk (0.99 ** 20 = 0.82), which is where the learned map's
+long-walk error comes from; the achieved and launch maps stay learned either way.
 """
 
 from dataclasses import dataclass
@@ -22,10 +28,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, value_iteration
+from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
-from vfs_jax.skills.oracle import library_arrays
+from vfs_jax.skills.oracle import library_arrays, nav_passable
+
+PASSABLE = ("learned", "given")
+
+
+def given_passable(image: jax.Array) -> jax.Array:
+    """float32[W, H, 4]: 1 where a forward move from the pose is possible for a walking skill (the cell
+    it faces is passable, never the goal or lava), from one observation image (the agent's cell read as
+    empty)."""
+    ok = nav_passable(blank_agent(image)).astype(jnp.float32)
+    return shift_front(ok[..., None])[..., 0]
 from vfs_jax.vfs import SkillObs
 
 
@@ -80,6 +96,11 @@ class LearnedCritics:
     hidden: int = 32
     shared_passable: bool = True
     tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
+    passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
+
+    def __post_init__(self):
+        if self.passable not in PASSABLE:
+            raise ValueError(f"LearnedCritics.passable must be one of {PASSABLE}, got {self.passable!r}")
 
     @property
     def dim(self) -> int:
@@ -114,6 +135,8 @@ class LearnedCritics:
         value iteration once converged (`nets.value_iteration`; no gradient)."""
         logit = self.logits(params, obs)
         a, l, p = (jax.nn.sigmoid(jnp.moveaxis(logit[..., i], -1, 0)) for i in range(3))  # [k, W, H, 4]
+        if self.passable == "given":
+            p = jnp.broadcast_to(given_passable(obs.image), p.shape)
         rounds = self.rounds
         walk = np.flatnonzero(rounds > 0)
         v = jnp.maximum(a, self.gamma * l)  # skills that act from where they stand
@@ -140,7 +163,8 @@ class LearnedCritics:
         goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        maps = reach(sig[..., 0, 2], agent_pose(obs.image), self.gamma, counts, tol)
+        p = given_passable(obs.image) if self.passable == "given" else sig[..., 0, 2]
+        maps = reach(p, agent_pose(obs.image), self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]

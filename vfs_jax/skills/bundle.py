@@ -5,6 +5,7 @@ What every consumer of learned skills needs (the maze DDQN, the sufficiency chec
 comes from `load_skills`, so none of them depends on how the skills were trained.
 """
 
+import json
 import pathlib
 from dataclasses import dataclass
 
@@ -33,10 +34,14 @@ class LearnedSkills:
         return self.critics, self.critic_params
 
 
-def save_skills(out, goto_params, critic_params, lo, hi) -> pathlib.Path:
+OPTIONS = "critics.json"  # the critics' construction options (beside the checkpoint; absent: the defaults)
+
+
+def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned") -> pathlib.Path:
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
+    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable}))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
     with ocp.StandardCheckpointer() as ck:
@@ -53,7 +58,9 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: run `python -m experiments.train_skills --out {out}` first")
     lib = default_library()
-    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib)
+    opts = pathlib.Path(out) / OPTIONS
+    passable = json.loads(opts.read_text()).get("passable", "learned") if opts.exists() else "learned"
+    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib, passable=passable)
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
