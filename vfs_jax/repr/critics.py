@@ -32,6 +32,7 @@ from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, 
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays, nav_passable
+from vfs_jax.vfs import SkillObs
 
 PASSABLE = ("learned", "given")
 
@@ -42,7 +43,6 @@ def given_passable(image: jax.Array) -> jax.Array:
     empty)."""
     ok = nav_passable(blank_agent(image)).astype(jnp.float32)
     return shift_front(ok[..., None])[..., 0]
-from vfs_jax.vfs import SkillObs
 
 
 def thresholds(gamma: float, tau: int) -> tuple[float, float]:
