@@ -151,7 +151,10 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             embed, eparams = sk.embed()
         if policies == "learned":
             policy = sk.policy
-    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams)
+    gate_lo = None
+    if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
+        gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
+    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo)
     return trainer, jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.chunk)), {}
 
 
@@ -261,6 +264,9 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
     ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
+    ap.add_argument("--critic-gate", action="store_true",
+                    help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
+                         "no-op (DDQNConfig.critic_gate; for learned skills, which have no oracle initiation)")
     ap.add_argument("--devices", type=int, default=None, help="local devices to spread the runs over (default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
@@ -272,6 +278,8 @@ def main(argv=None):
         if a.seeds < 1:
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
+    if a.critic_gate:
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
     sub = combo(a.critics, a.policies)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
@@ -291,7 +299,7 @@ def main(argv=None):
     args = argv if argv is not None else sys.argv[1:]
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
-            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
+            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies, "critic_gate": a.critic_gate,
             "skills": skills_dir or None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",

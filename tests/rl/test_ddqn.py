@@ -150,3 +150,24 @@ def test_n_step_config_and_a_chunk_on_the_maze():
     hp = hparams(gamma=0.9)
     ts, m = jax.jit(tr.chunk)(tr.init(jax.random.PRNGKey(0), hp), hp)
     assert int(m["updates"]) > 0 and np.isfinite(float(m["loss"])) and int(m["nan_step"]) == -1
+
+
+def test_critic_gate_turns_a_skill_its_critic_rules_out_into_a_one_step_no_op():
+    cfg = dataclasses.replace(TINY, critic_gate=True)
+    with pytest.raises(ValueError, match="critic_gate needs gate_lo"):
+        Trainer(cfg, M.make("MultiRoom-N2-S4"), OracleCritics(LIB), OraclePolicy(LIB), LIB)
+    env = M.make("MultiRoom-N2-S4")
+    states = env.reset_batch(jax.random.PRNGKey(3), 4)
+    goto_door = jnp.full(4, [s.name for s in LIB].index("GoTo(door)"), jnp.int32)
+    embed = OracleCritics(LIB)
+    z = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(states))
+    v = np.asarray(z[:, int(goto_door[0])])
+    runnable = (v > 0) & (v < 1)  # 1: already facing a door, which no skill runs for
+    assert runnable.any()
+    runs = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=(0.0,) * len(LIB)).execute_batch(
+        states, goto_door, z)
+    assert np.asarray(runs.ran).tolist() == runnable.tolist()  # a gate at 0 is the oracle's own
+    blocked = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=(1.0,) * len(LIB)).execute_batch(
+        states, goto_door, z)
+    assert not bool(blocked.ran.any()) and np.asarray(blocked.steps).tolist() == [1, 1, 1, 1]
+    np.testing.assert_array_equal(np.asarray(blocked.state.agent_pos), np.asarray(states.agent_pos))

@@ -58,6 +58,7 @@ class DDQNConfig:
     eps_end: float = 0.05
     action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat > 0
     n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
+    critic_gate: bool = False  # a skill whose V_hat <= its threshold `Trainer.gate_lo` is a one-step no-op
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
 
     def __post_init__(self):
@@ -173,10 +174,14 @@ class Trainer:
     policy: object
     library: tuple
     embed_params: object = ()
+    gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate)
     qnet: QNetwork = field(init=False)
     autoreset: AutoReset = field(init=False)
 
     def __post_init__(self):
+        if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
+            raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
+                             f"({len(self.library)}), got {self.gate_lo!r}")
         object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library)))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
         object.__setattr__(self, "autoreset", AutoReset.for_batch(self.env, self.cfg.n_envs, episode_len=ep_len))
@@ -190,9 +195,19 @@ class Trainer:
     def _z(self, states):
         return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
 
-    def execute_batch(self, states, skills):
-        """One skill per env of the batch (`vfs_jax.skills.execute`, vmapped)."""
-        return jax.vmap(lambda s, o: execute(self.env, s, o, self.policy, self.library))(states, skills)
+    def execute_batch(self, states, skills, z=None):
+        """One skill per env of the batch (`vfs_jax.skills.execute`, vmapped). With `critic_gate`, a skill
+        whose value in `z` (the batch's Z, [n, k]) is at or below its `gate_lo` does not start: the high
+        level's own reading of its learned critics, in place of the oracle initiation given skills have."""
+        if self.cfg.critic_gate:
+            if z is None:
+                raise ValueError("Trainer.execute_batch: critic_gate needs the batch's Z")
+            lo = jnp.asarray(self.gate_lo, jnp.float32)
+            allowed = jnp.take_along_axis(z, skills[:, None], axis=1)[:, 0] > lo[skills]
+        else:
+            allowed = jnp.ones(skills.shape, bool)
+        return jax.vmap(lambda s, o, ok: execute(self.env, s, o, self.policy, self.library, allowed=ok))(
+            states, skills, allowed)
 
     def init(self, key, hp: HParams) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)
@@ -250,7 +265,7 @@ class Trainer:
         states = ts.envs.env_state
         z = self._z(states)
         a = eps_greedy(k_eps, k_rand, self.qnet.apply(ts.params, z), z, epsilon(c, hp, ts.iters), c)
-        res = self.execute_batch(states, a)
+        res = self.execute_batch(states, a, z)
         z2 = self._z(res.state)
         buf = replay.add(ts.buffer, {"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
                                      "trunc": res.truncated, "k": res.steps})

@@ -78,9 +78,11 @@ def _check_id(skill, k: int):
 
 
 def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while",
-            trace: bool = False):
+            trace: bool = False, allowed=True):
     """Run skill id `skill` from `state` with `policy`. `mode`: "while" (a `while_loop`) or "scan" (a
     masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster.
+    `allowed` (bool, may be traced) is the caller's own initiation on top of the policy's: False makes the
+    skill a one-step no-op (e.g. a learned skill its learned critic reads as not runnable).
     `trace=True` (scan mode) also returns the per-step record [tau]: `alive` (the step was taken),
     `pos`, `dir` before it, `action`, `pos2`, `dir2` and `success` after it."""
     if mode not in MODES:
@@ -105,7 +107,7 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
         may = jnp.where(jnp.asarray(gated)[sid], oracle_may, learned_may) if not gated.all() else oracle_may
     else:
         may = learned_may
-    runs = valid & present(state, obj) & may
+    runs = valid & present(state, obj) & may & jnp.asarray(allowed, bool)
     # a concrete id reaches the policy as a Python int, so a mixed policy traces only that skill's branch
     psid = int(skill_in) if isinstance(skill_in, (int, np.integer)) else sid
     ctx = policy.begin(state, psid)
