@@ -299,8 +299,8 @@ def main(argv=None):
     args = argv if argv is not None else sys.argv[1:]
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
-            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies, "critic_gate": a.critic_gate,
-            "skills": skills_dir or None}
+            "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
+            "critic_gate": a.critic_gate, "skills": skills_dir or None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
           file=sys.stderr)
