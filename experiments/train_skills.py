@@ -82,18 +82,15 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None)
     return a2c, state, hist
 
 
-def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  gate: bool = False):
+def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned"):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    critics = LearnedCritics(lib, passable=passable, gate=gate)
+    critics = LearnedCritics(lib, passable=passable)
     ct = CriticTrainer(p.critic, critics, policy, sampler)
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
     if passable != "learned":  # the default leaves the config (and so old runs' folders) as they were
         net["passable"] = passable
-    if gate:
-        net["gate"] = True
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
@@ -115,8 +112,6 @@ def main(argv=None):
                     help="one GoTo network conditioned on the skill, or one network per skill")
     ap.add_argument("--passable", choices=("learned", "given"), default="learned",
                     help="the critics' passable map: learned, or the motion rule read off the observation")
-    ap.add_argument("--gate", action="store_true",
-                    help="critics gate each skill by the carried object (repr.critics.GatedMaps)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")
@@ -137,19 +132,19 @@ def main(argv=None):
     if a.only == "goto":
         return ghist
     ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
-                                  gs.params, a.passable, a.gate)
+                                  gs.params, a.passable)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, training_thresholds
 
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool)
     if a.only == "export":
-        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.gate)
+        save_skills(out, gs.params, cs.params, lo, hi, a.passable)
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
                        lo, hi)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.gate)
+    save_skills(out, gs.params, cs.params, lo, hi, a.passable)
     # training times from the histories: a resumed phase reports the time it took when it ran
     meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
                 critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,

@@ -179,9 +179,8 @@ def test_given_passable_is_the_walking_rule_of_the_faced_cell():
     inside[1:-1, 1:-1] = True  # the border poses face outside (`roll` wraps there; walls never move)
     np.testing.assert_array_equal(got[:, inside], want[:, inside])
     assert 0 < got[:, inside].mean() < 1
-    c = LearnedCritics(LIB, passable="given", gate=True)  # with the carried-object gate too
+    c = LearnedCritics(LIB, passable="given")
     params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
-    assert "gate" in params["params"] and "maps" in params["params"]
     back = jax.vmap(lambda o: c.value_maps(params, o)[agent_pose(o.image)])(obs)
     fwd = jax.vmap(lambda o: dataclasses.replace(c, tol=None).at_agent(params, o))(obs)
     np.testing.assert_allclose(np.asarray(fwd), np.asarray(back), atol=1e-4)

@@ -23,40 +23,18 @@ long-walk error comes from; the achieved and launch maps stay learned either way
 
 from dataclasses import dataclass
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.nets import N_TYPES, PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
+from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays, nav_passable
 from vfs_jax.vfs import SkillObs
 
 PASSABLE = ("learned", "given")
-
-
-class GatedMaps(nn.Module):
-    """`PoseMaps` plus a per-head gate logit from the carried object alone (what a skill needs in hand:
-    Drop(key) a key, Pickup empty hands). V_h = sigmoid(gate_h) * max over poses, so "cannot run with
-    this in hand" is one learned number per head and object instead of a low launch probability at every
-    one of the ~2,500 poses a max reads (where a single stray pose gave Drop(key) a false value)."""
-
-    n_heads: int
-    features: int = 16
-    hidden: int = 32
-    shared_passable: bool = True
-
-    @nn.compact
-    def __call__(self, image, carrying):
-        logit = PoseMaps(n_heads=self.n_heads, features=self.features, hidden=self.hidden,
-                         shared_passable=self.shared_passable, name="maps")(image, carrying)
-        e = (nn.Embed(N_TYPES, self.hidden, name="gate_type")(carrying[..., 0].astype(jnp.int32))
-             + nn.Embed(C.NUM_COLORS, self.hidden, name="gate_colour")(carrying[..., 1].astype(jnp.int32)))
-        gate = nn.Dense(self.n_heads, name="gate", bias_init=nn.initializers.constant(6.0))(nn.relu(e))
-        return logit, gate
 
 
 def given_passable(image: jax.Array) -> jax.Array:
@@ -119,7 +97,6 @@ class LearnedCritics:
     shared_passable: bool = True
     tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
-    gate: bool = False  # a per-head gate from the carried object (`GatedMaps`)
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
@@ -130,10 +107,7 @@ class LearnedCritics:
         return len(self.library)
 
     @property
-    def module(self):
-        if self.gate:
-            return GatedMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
-                             shared_passable=self.shared_passable)
+    def module(self) -> PoseMaps:
         return PoseMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
                         shared_passable=self.shared_passable)
 
@@ -153,20 +127,13 @@ class LearnedCritics:
 
     def logits(self, params, obs: SkillObs) -> jax.Array:
         """float32[W, H, 4, k, 3]: the per-pose (achieved, launch, passable) logits of one observation."""
-        return self._maps(params, obs)[0]
-
-    def _maps(self, params, obs: SkillObs):
-        """(per-pose logits, gate float32[k] in (0, 1], 1 without the gate) of one observation."""
-        out = self.module.apply(params, blank_agent(obs.image), obs.carrying)
-        if self.gate:
-            return out[0], jax.nn.sigmoid(out[1])
-        return out, jnp.ones(self.dim, jnp.float32)
+        return self.module.apply(params, blank_agent(obs.image), obs.carrying)
 
     def value_maps(self, params, obs: SkillObs, with_logits: bool = False, tol: float | None = None):
         """float32[W, H, 4, k]: every skill's value at every pose of one observation (and, with
         `with_logits`, the per-pose (achieved, launch, passable) logits [W, H, 4, k, 3]). `tol` ends
         value iteration once converged (`nets.value_iteration`; no gradient)."""
-        logit, gate = self._maps(params, obs)
+        logit = self.logits(params, obs)
         a, l, p = (jax.nn.sigmoid(jnp.moveaxis(logit[..., i], -1, 0)) for i in range(3))  # [k, W, H, 4]
         if self.passable == "given":
             p = jnp.broadcast_to(given_passable(obs.image), p.shape)
@@ -178,7 +145,7 @@ class LearnedCritics:
             vw, _ = value_iteration(a[walk], l[walk], p[walk], self.gamma, int(rounds.max()), limit, tol,
                                     blocked="zero", combine="max")
             v = v.at[walk].set(vw)
-        v = jnp.moveaxis(v, 0, -1) * gate
+        v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
     def at_agent(self, params, obs: SkillObs, with_logits: bool = False, tol="default"):
@@ -191,7 +158,7 @@ class LearnedCritics:
             x, y, d = agent_pose(obs.image)
             v, logit = self.value_maps(params, obs, True, tol=tol)
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
-        logit, gate = self._maps(params, obs)
+        logit = self.logits(params, obs)
         sig = jax.nn.sigmoid(logit)
         goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
@@ -200,7 +167,7 @@ class LearnedCritics:
         maps = reach(p, agent_pose(obs.image), self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
-        v = per[which, jnp.arange(len(rounds))] * gate
+        v = per[which, jnp.arange(len(rounds))]
         return (v, logit) if with_logits else v
 
     def _one(self, params, obs: SkillObs) -> jax.Array:

@@ -37,11 +37,11 @@ class LearnedSkills:
 OPTIONS = "critics.json"  # the critics' construction options (beside the checkpoint; absent: the defaults)
 
 
-def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned", gate: bool = False) -> pathlib.Path:
+def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned") -> pathlib.Path:
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
-    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable, "gate": gate}))
+    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable}))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
     with ocp.StandardCheckpointer() as ck:
@@ -59,9 +59,8 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
         raise FileNotFoundError(f"{path} not found: run `python -m experiments.train_skills --out {out}` first")
     lib = default_library()
     opts = pathlib.Path(out) / OPTIONS
-    o = json.loads(opts.read_text()) if opts.exists() else {}
-    critics = LearnedCritics(lib, passable=o.get("passable", "learned"), gate=bool(o.get("gate", False)))
-    net = SkillNet(goto_ids(lib), shared=shared)
+    passable = json.loads(opts.read_text()).get("passable", "learned") if opts.exists() else "learned"
+    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib, passable=passable)
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
