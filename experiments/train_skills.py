@@ -112,12 +112,17 @@ def main(argv=None):
                     help="one GoTo network conditioned on the skill, or one network per skill")
     ap.add_argument("--passable", choices=("learned", "given"), default="learned",
                     help="the critics' passable map: learned, or the motion rule read off the observation")
+    ap.add_argument("--negative-map", action="store_true",
+                    help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
+                         "the skill (CriticConfig.negative_coef = 1)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     p = dataclasses.replace(p, shared=a.goto_net == "shared")
+    if a.negative_map:
+        p = dataclasses.replace(p, critic=dataclasses.replace(p.critic, negative_coef=1.0))
     out = pathlib.Path(a.out or f"runs/skills/{p.name}")
     results = pathlib.Path(a.results) if a.results else (out / "results" if a.out and p.name == "smoke"
                                                          else ROOT / p.results)

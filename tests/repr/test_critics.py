@@ -186,3 +186,25 @@ def test_given_passable_is_the_walking_rule_of_the_faced_cell():
     np.testing.assert_allclose(np.asarray(fwd), np.asarray(back), atol=1e-4)
     with pytest.raises(ValueError, match="LearnedCritics.passable"):
         LearnedCritics(LIB, passable="sometimes")
+
+
+def test_reach_maps_give_the_values_and_the_negative_loss_reads_only_zero_returns():
+    """V at the agent is max over poses of reach_maps * max(achieved, gamma * launch) (what `at_agent`
+    computes); the negative loss only counts the (state, skill) pairs whose return is 0, where reachable."""
+    import optax
+
+    from vfs_jax.rl.policy_eval import CriticTrainer
+
+    c = LearnedCritics(LIB)
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
+    obs = skill_obs(_states(4, seed=1))
+    d = jax.vmap(lambda o: c.reach_maps(params, o))(obs)
+    sig = jax.nn.sigmoid(jax.vmap(lambda o: c.logits(params, o))(obs))
+    goal = jnp.maximum(sig[..., 0], c.gamma * sig[..., 1])
+    want = jax.vmap(lambda o: c.at_agent(params, o, tol=None))(obs)
+    np.testing.assert_allclose(np.asarray((d * goal).max(axis=(1, 2, 3))), np.asarray(want), atol=1e-5)
+    logit = jnp.zeros((1, 2, 2, 4, 2, 3))
+    w = jnp.zeros((1, 2, 2, 4, 2)).at[0, 0, 0, 0, :].set(1.0)  # one reachable pose per head
+    loss = CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]))  # head 1 succeeded: not counted
+    np.testing.assert_allclose(float(loss), 2 * float(optax.sigmoid_binary_cross_entropy(jnp.float32(0), jnp.float32(0))), rtol=1e-6)
+    assert float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.5, 0.9]]))) == 0.0

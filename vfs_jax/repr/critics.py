@@ -170,6 +170,18 @@ class LearnedCritics:
         v = per[which, jnp.arange(len(rounds))]
         return (v, logit) if with_logits else v
 
+    def reach_maps(self, params, obs: SkillObs) -> jax.Array:
+        """float32[W, H, 4, k], without gradient: each head's discounted reachability from the agent's pose
+        within its rounds (`nets.reach` over the passable map `at_agent` reads), i.e. where an execution
+        from this state could have gone. Needs `shared_passable`."""
+        if not self.shared_passable:
+            raise ValueError("LearnedCritics.reach_maps needs shared_passable=True")
+        p = (given_passable(obs.image) if self.passable == "given"
+             else jax.nn.sigmoid(self.logits(params, obs)[..., 0, 2]))
+        counts = tuple(sorted({int(r) for r in self.rounds}))
+        maps = reach(jax.lax.stop_gradient(p), agent_pose(obs.image), self.gamma, counts, None)
+        return jnp.stack([maps[counts.index(int(r))] for r in self.rounds], axis=-1)
+
     def _one(self, params, obs: SkillObs) -> jax.Array:
         return self.at_agent(params, obs)
 

@@ -112,12 +112,13 @@ class CriticConfig:
     refresh_every: int = 4
     aux_coef: float = 0.0  # > 0 adds the model losses on the executions' steps (measured worse early: see docs)
     achieved_coef: float = 1.0  # weight of the map losses from the executions' outcomes (CriticTrainer.loss)
+    negative_coef: float = 0.0  # > 0: `negative_loss`, where a return of 0 rules out every reachable pose
 
     def __post_init__(self):
         checks.positive_ints(self, "batch", "updates_per_chunk", "refresh_every")
         if self.lr <= 0:
             raise ValueError(f"CriticConfig.lr must be > 0, got {self.lr}")
-        for name in ("aux_coef", "achieved_coef"):
+        for name in ("aux_coef", "achieved_coef", "negative_coef"):
             if getattr(self, name) < 0:
                 raise ValueError(f"CriticConfig.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -178,6 +179,17 @@ class CriticTrainer:
         end = (end * walked).sum() / jnp.maximum(walked.sum(), 1.0)
         return ach + lau + end
 
+    @staticmethod
+    def negative_loss(logit, reach_w, target):
+        """BCE towards 0 of `achieved` and `launch` at every pose an execution could reach (weights
+        `reach_w` [n, W, H, 4, k], `LearnedCritics.reach_maps`) for the (state, skill) pairs whose return
+        is 0: had any of those poses achieved the skill or launched it, the execution would have
+        succeeded. V is a max over poses, so its own gradient reaches only the largest one; this reaches
+        them all (a stray launch probability anywhere gave Drop(key) false values with nothing carried)."""
+        w = reach_w * (target == 0)[:, None, None, None, :]
+        bce = optax.sigmoid_binary_cross_entropy(logit[..., :2], jnp.zeros_like(logit[..., :2])).sum(-1)
+        return (w * bce).sum() / jnp.maximum(w.sum(), 1.0)
+
     def loss(self, params, obs, target, rec, success=None, final=None):
         """MSE of V at the agent's pose against the return, plus `achieved_coef` x `map_loss`."""
         v, logit = jax.vmap(lambda o: self.critics.at_agent(params, o, True, tol=None))(obs)
@@ -187,6 +199,9 @@ class CriticTrainer:
         loss = mse
         if self.cfg.achieved_coef:
             loss = loss + self.cfg.achieved_coef * self.map_loss(logit, (x, y, d), target, success, final)
+        if self.cfg.negative_coef:
+            reach_w = jax.vmap(lambda o: self.critics.reach_maps(params, o))(obs)
+            loss = loss + self.cfg.negative_coef * self.negative_loss(logit, reach_w, target)
         if self.cfg.aux_coef:
             loss = loss + self.cfg.aux_coef * model_loss(logit, rec, library_arrays(self.critics.library)["navigates"])
         return loss, jnp.abs(err).mean(0)
