@@ -205,6 +205,11 @@ def test_reach_maps_give_the_values_and_the_negative_loss_reads_only_zero_return
     np.testing.assert_allclose(np.asarray((d * goal).max(axis=(1, 2, 3))), np.asarray(want), atol=1e-5)
     logit = jnp.zeros((1, 2, 2, 4, 2, 3))
     w = jnp.zeros((1, 2, 2, 4, 2)).at[0, 0, 0, 0, :].set(1.0)  # one reachable pose per head
-    loss = CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]))  # head 1 succeeded: not counted
-    np.testing.assert_allclose(float(loss), 2 * float(optax.sigmoid_binary_cross_entropy(jnp.float32(0), jnp.float32(0))), rtol=1e-6)
-    assert float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.5, 0.9]]))) == 0.0
+    fin = np.array([False, True])  # head 0 ends on arrival (achieved counts), head 1 on an action (launch)
+    bce0 = float(optax.sigmoid_binary_cross_entropy(jnp.float32(0), jnp.float32(0)))
+    loss = CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]), fin)  # head 1 succeeded: not counted
+    np.testing.assert_allclose(float(loss), bce0, rtol=1e-6)  # one channel of head 0 at its one pose
+    logit = logit.at[0, 0, 0, 0, 0, 1].set(50.0)  # head 0's launch logit: not its channel, so no change
+    np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]), fin)), bce0,
+                               rtol=1e-6)
+    assert float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.5, 0.9]]), fin)) == 0.0

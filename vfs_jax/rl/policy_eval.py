@@ -180,14 +180,19 @@ class CriticTrainer:
         return ach + lau + end
 
     @staticmethod
-    def negative_loss(logit, reach_w, target):
+    def negative_loss(logit, reach_w, target, has_final):
         """BCE towards 0 of `achieved` and `launch` at every pose an execution could reach (weights
         `reach_w` [n, W, H, 4, k], `LearnedCritics.reach_maps`) for the (state, skill) pairs whose return
         is 0: had any of those poses achieved the skill or launched it, the execution would have
         succeeded. V is a max over poses, so its own gradient reaches only the largest one; this reaches
-        them all (a stray launch probability anywhere gave Drop(key) false values with nothing carried)."""
+        them all (a stray launch probability anywhere gave Drop(key) false values with nothing carried).
+        `achieved` counts only for skills without a final action (`has_final` bool[k]: a GoTo succeeds by
+        arriving), `launch` only for skills with one: "already achieved" elsewhere than at the start pose
+        says nothing about a skill that must act (a Drop that cannot run does not walk to a key it faces)."""
         w = reach_w * (target == 0)[:, None, None, None, :]
-        bce = optax.sigmoid_binary_cross_entropy(logit[..., :2], jnp.zeros_like(logit[..., :2])).sum(-1)
+        fin = jnp.asarray(has_final)
+        channel = jnp.stack([~fin, fin], axis=-1).astype(jnp.float32)  # [k, 2]: achieved, launch
+        bce = (optax.sigmoid_binary_cross_entropy(logit[..., :2], jnp.zeros_like(logit[..., :2])) * channel).sum(-1)
         return (w * bce).sum() / jnp.maximum(w.sum(), 1.0)
 
     def loss(self, params, obs, target, rec, success=None, final=None):
@@ -201,7 +206,8 @@ class CriticTrainer:
             loss = loss + self.cfg.achieved_coef * self.map_loss(logit, (x, y, d), target, success, final)
         if self.cfg.negative_coef:
             reach_w = jax.vmap(lambda o: self.critics.reach_maps(params, o))(obs)
-            loss = loss + self.cfg.negative_coef * self.negative_loss(logit, reach_w, target)
+            has_final = library_arrays(self.critics.library)["final"] >= 0
+            loss = loss + self.cfg.negative_coef * self.negative_loss(logit, reach_w, target, has_final)
         if self.cfg.aux_coef:
             loss = loss + self.cfg.aux_coef * model_loss(logit, rec, library_arrays(self.critics.library)["navigates"])
         return loss, jnp.abs(err).mean(0)
