@@ -163,12 +163,16 @@ class LearnedCritics:
         goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        p = given_passable(obs.image) if self.passable == "given" else sig[..., 0, 2]
-        maps = reach(p, agent_pose(obs.image), self.gamma, counts, tol)
+        maps = reach(self._passable(obs, sig), agent_pose(obs.image), self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]
         return (v, logit) if with_logits else v
+
+    def _passable(self, obs: SkillObs, sig) -> jax.Array:
+        """float32[W, H, 4]: the passable map the reachability reads: the given rule, or the shared learned
+        map from the sigmoid of the logits `sig` [W, H, 4, k, 3]."""
+        return given_passable(obs.image) if self.passable == "given" else sig[..., 0, 2]
 
     def reach_maps(self, params, obs: SkillObs) -> jax.Array:
         """float32[W, H, 4, k], without gradient: each head's discounted reachability from the agent's pose
@@ -176,8 +180,7 @@ class LearnedCritics:
         from this state could have gone. Needs `shared_passable`."""
         if not self.shared_passable:
             raise ValueError("LearnedCritics.reach_maps needs shared_passable=True")
-        p = (given_passable(obs.image) if self.passable == "given"
-             else jax.nn.sigmoid(self.logits(params, obs)[..., 0, 2]))
+        p = self._passable(obs, None if self.passable == "given" else jax.nn.sigmoid(self.logits(params, obs)))
         counts = tuple(sorted({int(r) for r in self.rounds}))
         maps = reach(jax.lax.stop_gradient(p), agent_pose(obs.image), self.gamma, counts, None)
         return jnp.stack([maps[counts.index(int(r))] for r in self.rounds], axis=-1)
