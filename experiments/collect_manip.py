@@ -34,6 +34,8 @@ def main(argv=None):
     p.add_argument("--task", default="Tabletop-O5")
     p.add_argument("--backend", choices=BACKENDS, default=None, help="c (CPU default) or mjx (accelerator default)")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--devices", type=int, default=None,
+                   help="local devices the mjx backend splits each shard's trajectories over (default: all)")
     p.add_argument("--out", default=None)
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
@@ -49,7 +51,7 @@ def main(argv=None):
           f"{cfg.transitions:,} transitions -> {out}", file=sys.stderr)
     before = S.complete_shards(out)
     t0 = time.perf_counter()
-    Collector(cfg, a.threads).run(out)
+    Collector(cfg, a.threads, a.devices).run(out)
     secs = time.perf_counter() - t0
     n = S.complete_shards(out)
     sh = S.read_shard(S.shard_path(out, n - 1))

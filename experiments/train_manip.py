@@ -33,6 +33,7 @@ from envs.manip import goals, solver
 from envs.manip.cskill import CSkillStep
 from experiments import manip_figures, manip_methods, runinfo
 from experiments import train_manip_critics as TC
+from vfs_jax import shard
 from vfs_jax.data import shards as S
 from vfs_jax.mb import mpc
 from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
@@ -148,15 +149,24 @@ def make_observe(env, method):
     return jax.jit(observe)
 
 
-def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget, backend="c"):
+def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget, backend="c",
+             devices: int | None = None):
     """MPC over all episodes at once: the host loop over C MuJoCo skills, or (backend "mjx") the whole
-    episode as one jitted `lax.scan` of plan, MJX skill, camera and critics (the accelerator path)."""
+    episode as one jitted `lax.scan` of plan, MJX skill, camera and critics (the accelerator path), its
+    episodes split over `devices` local devices (default all) where they divide evenly."""
     plan = jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0))
     met = batched(env.goal_reached)
     must_j = jnp.asarray(must)
     if backend == "mjx":
-        episodes = jax.jit(mpc.make_scan(plan, make_observe(env, method), step, lambda s: met(s, must_j), budget))
-        return episodes(params, starts, jnp.asarray(goal_x), key)[1]
+        n_dev = len(jax.local_devices()) if devices is None else devices
+        split = shard.env_devices(n_dev, len(goal_x))
+        mesh = shard.mesh(n_dev, envs=split) if split > 1 else None
+        episodes = jax.jit(mpc.make_scan(plan, make_observe(env, method), step, lambda s: met(s, must_j), budget,
+                                         mesh))
+        goal = jnp.asarray(goal_x)
+        if mesh is not None:
+            starts, goal = shard.put_envs(starts, mesh), shard.put_envs(goal, mesh)
+        return episodes(params, starts, goal, key)[1]
     plan = jax.jit(plan)
     bar = tqdm(total=budget, desc=f"MPC {method.name} {planner.kind}", file=sys.stderr, leave=False)
     eps = mpc.run(plan, params, make_observe(env, method), step, lambda s: met(s, must_j), starts, jnp.asarray(goal_x),
@@ -174,6 +184,8 @@ def main(argv=None):
     ap.add_argument("--cost", default="final", help="planner costs, comma-separated: final (paper), min, sum")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
                     help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="local devices the mjx backend splits the evaluation episodes over (default: all)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None)
     a = ap.parse_args(argv)
@@ -229,7 +241,7 @@ def main(argv=None):
                     cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon, cost=cost,
                                         iterations=1 if k == "random" else p.iterations)
                     eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
-                                   jax.random.PRNGKey(5), 2 * horizon, backend)
+                                   jax.random.PRNGKey(5), 2 * horizon, backend, a.devices)
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost, "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),

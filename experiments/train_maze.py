@@ -96,7 +96,7 @@ PRESETS = {
                   schedule=_LONG),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
-                              learning_starts=5000, updates_per_iter=2),
+                              learning_starts=5000, updates_per_iter=2, env_shards=8),  # envs on up to 8 GPUs
                    chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
                    transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
 }
@@ -141,8 +141,10 @@ def combo(critics: str, policies: str) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = ""):
-    """The trainer of a task and its jitted, vmapped init / chunk (built once per process)."""
+def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = "",
+              mesh=None):
+    """The trainer of a task and its jitted, vmapped init / chunk (built once per process). With a mesh whose
+    env axis has several devices, each run's env groups are split over it and its runs over the run axis."""
     lib = default_library()
     embed, eparams, policy = OracleCritics(lib), (), OraclePolicy(lib)
     if "learned" in (critics, policies):
@@ -154,8 +156,10 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
     gate_lo = None
     if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
-    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo)
-    return trainer, jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.chunk)), {}
+    split = mesh is not None and mesh.shape[shard.ENVS] > 1
+    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None)
+    vmap = functools.partial(jax.vmap, spmd_axis_name=shard.AXIS) if split else jax.vmap
+    return trainer, jax.jit(vmap(trainer.init)), jax.jit(vmap(trainer.chunk)), {}
 
 
 class TaskRun:
@@ -166,9 +170,11 @@ class TaskRun:
         preset = preset.for_task(task)
         self.p, self.task = preset, task
         self.env = M.make(task)
-        self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir)
+        n_dev = len(jax.local_devices()) if devices is None else devices
+        self.mesh = shard.mesh(n_dev, envs=shard.env_devices(n_dev, preset.ddqn.env_shards))
+        self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir,
+                                                                     self.mesh)
         hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
-        self.mesh = shard.mesh(devices)
         self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
         self.hp = shard.put(shard.pad(hp, self.n_real, self.mesh), self.mesh)
         self.cfg_of_run = np.concatenate([cfg_of_run, np.full(shard.padded(self.n_real, self.mesh) - self.n_real, -1)])
@@ -267,7 +273,9 @@ def main(argv=None):
     ap.add_argument("--critic-gate", action="store_true",
                     help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
                          "no-op (DDQNConfig.critic_gate; for learned skills, which have no oracle initiation)")
-    ap.add_argument("--devices", type=int, default=None, help="local devices to spread the runs over (default: all)")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
+                         "(default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks

@@ -18,6 +18,7 @@ import jax
 import numpy as np
 
 from experiments import runinfo
+from vfs_jax import shard
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl.actor_critic import A2C, A2CConfig
 from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
@@ -63,11 +64,17 @@ def _jitted(learner):
     return jax.jit(learner.init), jax.jit(learner.chunk), jax.jit(learner.sampler.step)
 
 
-def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None):
+def skill_mesh(devices: int | None, batch: int):
+    """The mesh of a skill learner: its env batch split over as many of `devices` as divide it."""
+    n = len(jax.local_devices()) if devices is None else devices
+    return shard.mesh(n, envs=shard.env_devices(n, batch)) if n > 1 else None
+
+
+def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None, devices: int | None = None):
     """The GoTo skills by A2C (resumes); `stop_after` ends after that many chunks in all."""
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    a2c = A2C(p.a2c, SkillNet(goto_ids(lib), shared=p.shared), sampler)
+    a2c = A2C(p.a2c, SkillNet(goto_ids(lib), shared=p.shared), sampler, skill_mesh(devices, p.a2c.n_envs))
     init_fn, chunk_fn, step = _jitted(a2c)
     config = {"preset": p.name, "tasks": p.tasks, "walkers": p.walkers, "pool": p.pool,
               "a2c": dataclasses.asdict(p.a2c), "chunks": p.goto_chunks, "shared": p.shared}
@@ -82,11 +89,12 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None)
     return a2c, state, hist
 
 
-def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned"):
+def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
+                  devices: int | None = None):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
     critics = LearnedCritics(lib, passable=passable)
-    ct = CriticTrainer(p.critic, critics, policy, sampler)
+    ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
     if passable != "learned":  # the default leaves the config (and so old runs' folders) as they were
@@ -108,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/skills/<preset>)")
     ap.add_argument("--results", default=None, help="where metrics and figures go (default: the preset's)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--devices", type=int, default=None,
+                    help="local devices to split each update's env batch over (default: all)")
     ap.add_argument("--goto-net", choices=("shared", "per-skill"), default="shared",
                     help="one GoTo network conditioned on the skill, or one network per skill")
     ap.add_argument("--passable", choices=("learned", "given"), default="learned",
@@ -132,12 +142,12 @@ def main(argv=None):
           file=sys.stderr)
     t0 = time.perf_counter()
     key = jax.random.PRNGKey(a.seed)
-    a2c, gs, ghist = train_goto(p, out, jax.random.fold_in(key, 0))
+    a2c, gs, ghist = train_goto(p, out, jax.random.fold_in(key, 0), devices=a.devices)
     t_goto = time.perf_counter() - t0
     if a.only == "goto":
         return ghist
     ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
-                                  gs.params, a.passable)
+                                  gs.params, a.passable, devices=a.devices)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, training_thresholds

@@ -78,7 +78,8 @@ def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
              "k": jnp.ones(len(rows), jnp.int32)}
     hp = hparams(lr=3e-3, gamma=0.9, target_period=20)
     ts = tr.init(jax.random.PRNGKey(0), hp)
-    ts = ts.replace(buffer=replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch))
+    one = replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch)
+    ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], one))  # the single env group
     step = jax.jit(lambda ts, k: tr._update(ts, hp, k)[0])
     for i in range(1500):
         ts = step(ts, jax.random.PRNGKey(i))
@@ -96,7 +97,8 @@ def test_nan_loss_is_never_applied_and_stops_the_run():
     ts = tr.init(jax.random.PRNGKey(0), hp)
     bad = {"z": jnp.eye(5)[:2], "a": jnp.zeros(2, jnp.int32), "r": jnp.array([jnp.nan, jnp.nan]),
            "z2": jnp.eye(5)[:2], "term": jnp.zeros(2, bool), "trunc": jnp.zeros(2, bool), "k": jnp.ones(2, jnp.int32)}
-    ts = ts.replace(buffer=replay.add(replay.init(8, jax.tree.map(lambda x: x[0], bad)), bad))
+    one = replay.add(replay.init(8, jax.tree.map(lambda x: x[0], bad)), bad)
+    ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], one))
     new, loss, _ = jax.jit(lambda ts: tr._update(ts, hp, jax.random.PRNGKey(1)))(ts)
     assert int(new.nan_step) == 0 and int(new.updates) == 0 and float(loss) == 0.0
     for a, b in zip(jax.tree.leaves(new.params), jax.tree.leaves(ts.params), strict=True):

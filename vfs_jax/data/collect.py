@@ -21,7 +21,7 @@ from tqdm import tqdm
 import envs.manip as manip
 from envs.manip import skills as mskills
 from envs.manip.cskill import CSkillStep
-from vfs_jax import checks
+from vfs_jax import checks, shard
 from vfs_jax.data import shards as S
 from vfs_jax.run import write_json
 
@@ -53,9 +53,14 @@ class CollectConfig:
 
 
 class Collector:
-    def __init__(self, cfg: CollectConfig, threads: int | None = None):
+    def __init__(self, cfg: CollectConfig, threads: int | None = None, devices: int | None = None):
+        """`threads`: host threads of the C backend; `devices`: local devices the MJX backend splits a shard's
+        trajectories over (default all; the data do not depend on it)."""
         self.cfg = cfg
         self.env = env = manip.make(cfg.task)
+        n_dev = len(jax.local_devices()) if devices is None else devices
+        split = shard.env_devices(n_dev, cfg.trajectories)
+        self.mesh = shard.mesh(n_dev, envs=split) if cfg.backend == "mjx" and split > 1 else None
 
         def observe(s):
             rgb, depth = env.render(s)
@@ -77,7 +82,7 @@ class Collector:
                     o = observe_b(s)
                     skill = jax.vmap(pick)(jax.random.split(k, s.present.shape[0]), s)
                     s2, info = jax.vmap(env.step)(s, skill)
-                    return s2, (o, skill, info)
+                    return shard.constrain(s2, self.mesh), (o, skill, info)
 
                 observe_b = jax.vmap(observe)
                 end, (obs, skill, info) = jax.lax.scan(body, states, keys)
@@ -90,7 +95,8 @@ class Collector:
         c = self.cfg
         key = jax.random.fold_in(jax.random.PRNGKey(c.seed), i)
         k_reset, k_chain = jax.random.split(key)
-        states = self._reset(jax.random.split(k_reset, c.trajectories))
+        reset_keys = jax.random.split(k_reset, c.trajectories)
+        states = self._reset(reset_keys if self.mesh is None else shard.put_envs(reset_keys, self.mesh))
         keys = jax.random.split(k_chain, c.chain)
         if c.backend == "mjx":
             _, obs, skill, info, last = self._chain(states, keys)

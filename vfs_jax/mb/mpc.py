@@ -14,6 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from vfs_jax import shard
+
 
 @struct.dataclass
 class Episodes:
@@ -53,8 +55,10 @@ def run(plan, params, observe, step, reached, states, goal, key, budget: int, pr
                     jnp.asarray(np.stack(costs)))
 
 
-def make_scan(plan, observe, step, reached, budget: int):
-    """episodes(params, states, goal, key) -> (end states, Episodes): `run` as one `lax.scan` (jit it)."""
+def make_scan(plan, observe, step, reached, budget: int, mesh=None):
+    """episodes(params, states, goal, key) -> (end states, Episodes): `run` as one `lax.scan` (jit it). With a
+    `vfs_jax.shard.mesh`, the episodes stay split over its env axis (place `states` and `goal` with
+    `shard.put_envs`); episodes share nothing, so nothing crosses devices."""
 
     def episodes(params, states, goal, key):
         done0 = reached(states)
@@ -63,7 +67,7 @@ def make_scan(plan, observe, step, reached, budget: int):
             states, done, used = carry
             x, valid = observe(states)
             skill, cost = _decide(plan, params, k, x, goal, valid, done)
-            states, _ = step(states, skill)
+            states = shard.constrain(step(states, skill)[0], mesh)
             used = jnp.where(done, used, used + 1)
             return (states, done | reached(states), used), (x, skill, cost)
 

@@ -19,7 +19,7 @@ import optax
 from flax import struct
 
 from envs.maze import core
-from vfs_jax import checks
+from vfs_jax import checks, shard
 from vfs_jax.nets import NAV_ACTIONS
 from vfs_jax.rl import guard
 from vfs_jax.skills import oracle
@@ -87,6 +87,7 @@ class A2C:
     cfg: A2CConfig
     net: SkillNet
     sampler: StartSampler
+    mesh: object = None  # a `vfs_jax.shard.mesh`: each update's skill episodes are split over its "envs" axis
 
     def _tx(self):
         c = self.cfg
@@ -188,7 +189,7 @@ class A2C:
     def update(self, ts: A2CState) -> tuple[A2CState, dict]:
         c = self.cfg
         key, k_new, k_roll = jax.random.split(ts.key, 3)
-        states, slot = self.new_episodes(ts.starts, k_new, c.n_envs)
+        states, slot = shard.constrain(self.new_episodes(ts.starts, k_new, c.n_envs), self.mesh)
         _, recs = self.rollout(ts.params, states, slot, k_roll)
         adv, ret = gae(recs["reward"], recs["value"], recs["done"], jnp.zeros(c.n_envs), c.gamma, c.gae_lambda)
         (loss, aux), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, states, slot, recs, adv, ret)

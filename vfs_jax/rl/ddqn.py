@@ -29,7 +29,7 @@ import optax
 from flax import struct
 
 from envs.maze.autoreset import AutoReset, AutoResetState
-from vfs_jax import checks
+from vfs_jax import checks, shard
 from vfs_jax.rl import guard, replay
 from vfs_jax.skills.executor import execute
 from vfs_jax.vfs import skill_obs
@@ -60,10 +60,16 @@ class DDQNConfig:
     n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
     critic_gate: bool = False  # a skill whose V_hat <= its threshold `Trainer.gate_lo` is a one-step no-op
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
+    env_shards: int = 1  # env groups, each with its own envs, layout pool and replay, sampled batch_size /
+    # env_shards at a time: the unit the env axis is split into over devices (`vfs_jax.shard`)
 
     def __post_init__(self):
         checks.positive_ints(self, "n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter",
-                             "n_step")
+                             "n_step", "env_shards")
+        for name in ("n_envs", "batch_size", "buffer_size"):
+            if getattr(self, name) % self.env_shards:
+                raise ValueError(f"DDQNConfig.{name} must be a multiple of env_shards ({self.env_shards}), "
+                                 f"got {getattr(self, name)}")
         if self.n_step > 1 and self.learning_starts < self.n_envs * self.n_step:
             raise ValueError(f"DDQNConfig.learning_starts must be >= n_envs * n_step ({self.n_envs * self.n_step}) "
                              f"when n_step > 1 (a window needs its successors written), got {self.learning_starts}")
@@ -175,6 +181,7 @@ class Trainer:
     library: tuple
     embed_params: object = ()
     gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate)
+    mesh: object = None  # a `vfs_jax.shard.mesh`: the env groups are split over its "envs" axis
     qnet: QNetwork = field(init=False)
     autoreset: AutoReset = field(init=False)
 
@@ -184,7 +191,25 @@ class Trainer:
                              f"({len(self.library)}), got {self.gate_lo!r}")
         object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library)))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
-        object.__setattr__(self, "autoreset", AutoReset.for_batch(self.env, self.cfg.n_envs, episode_len=ep_len))
+        object.__setattr__(self, "autoreset", AutoReset.for_batch(self.env, self._per_shard(self.cfg.n_envs),
+                                                                  episode_len=ep_len))
+
+    def _per_shard(self, n: int) -> int:
+        return n // self.cfg.env_shards
+
+    def _groups(self, tree):
+        """[n, ...] -> [env_shards, n / env_shards, ...], the group axis split over the mesh's env axis."""
+        r = self.cfg.env_shards
+        return shard.constrain(jax.tree.map(lambda x: x.reshape((r, -1) + x.shape[1:]), tree), self.mesh)
+
+    @staticmethod
+    def _flat(tree):
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), tree)
+
+    def _shard_keys(self, key):
+        """One key per env group; with a single group the key itself (so env_shards=1 is the plain loop)."""
+        r = self.cfg.env_shards
+        return key[None] if r == 1 else jax.random.split(key, r)
 
     def _tx(self, lr):
         c = self.cfg
@@ -215,10 +240,12 @@ class Trainer:
         example = {"z": jnp.zeros(self.embed.dim), "a": jnp.int32(0), "r": jnp.float32(0),
                    "z2": jnp.zeros(self.embed.dim), "term": jnp.bool_(False), "trunc": jnp.bool_(False),
                    "k": jnp.int32(0)}
-        return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params),
-                          buffer=replay.init(self.cfg.buffer_size, example),
-                          envs=self.autoreset.reset(k_env, self.cfg.n_envs), key=key, iters=jnp.int32(0),
-                          updates=jnp.int32(0), nan_step=jnp.int32(-1))
+        n_env, n_buf = self._per_shard(self.cfg.n_envs), self._per_shard(self.cfg.buffer_size)
+        keys = self._shard_keys(k_env)
+        envs = shard.constrain(jax.vmap(lambda k: self.autoreset.reset(k, n_env))(keys), self.mesh)
+        buffer = shard.constrain(jax.vmap(lambda _: replay.init(n_buf, example))(keys), self.mesh)
+        return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params), buffer=buffer,
+                          envs=envs, key=key, iters=jnp.int32(0), updates=jnp.int32(0), nan_step=jnp.int32(-1))
 
     def _discount(self, k, gamma):
         return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
@@ -243,8 +270,10 @@ class Trainer:
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
-        batch = (replay.sample_windows(ts.buffer, key, c.batch_size, c.n_step, c.n_envs) if c.n_step > 1
-                 else replay.sample(ts.buffer, key, c.batch_size))
+        n, stride = self._per_shard(c.batch_size), self._per_shard(c.n_envs)
+        draw = ((lambda b, k: replay.sample_windows(b, k, n, c.n_step, stride)) if c.n_step > 1
+                else (lambda b, k: replay.sample(b, k, n)))
+        batch = self._flat(shard.constrain(jax.vmap(draw)(ts.buffer, self._shard_keys(key)), self.mesh))
         (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma)
         finite = guard.finite(loss, grads)
         upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)
@@ -262,16 +291,18 @@ class Trainer:
     def iteration(self, ts: TrainState, hp: HParams):
         c = self.cfg
         key, k_eps, k_rand, k_upd = jax.random.split(ts.key, 4)
-        states = ts.envs.env_state
+        states = shard.constrain(self._flat(ts.envs.env_state), self.mesh)
         z = self._z(states)
         a = eps_greedy(k_eps, k_rand, self.qnet.apply(ts.params, z), z, epsilon(c, hp, ts.iters), c)
         res = self.execute_batch(states, a, z)
         z2 = self._z(res.state)
-        buf = replay.add(ts.buffer, {"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
-                                     "trunc": res.truncated, "k": res.steps})
-        envs = self.autoreset.restart(ts.envs, res.state, res.done)
+        new = self._groups({"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
+                            "trunc": res.truncated, "k": res.steps})
+        buf = shard.constrain(jax.vmap(replay.add)(ts.buffer, new), self.mesh)
+        envs = shard.constrain(jax.vmap(self.autoreset.restart)(ts.envs, self._groups(res.state),
+                                                                 self._groups(res.done)), self.mesh)
         ts = ts.replace(buffer=buf, envs=envs, key=key, iters=ts.iters + 1)
-        ready = buf.size >= c.learning_starts
+        ready = buf.size.sum() >= c.learning_starts
 
         def learn(ts):
             def one(carry, k):

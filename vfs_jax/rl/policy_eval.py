@@ -16,7 +16,7 @@ import optax
 from flax import struct
 
 from envs.maze import constants as C
-from vfs_jax import checks
+from vfs_jax import checks, shard
 from vfs_jax.nets import agent_pose
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl import guard
@@ -140,6 +140,7 @@ class CriticTrainer:
     critics: LearnedCritics
     policy: object  # the skills' `Policy`; its params travel in `CriticState.policy_params`
     sampler: StartSampler
+    mesh: object = None  # a `vfs_jax.shard.mesh`: each update's states (and their executions) split over "envs"
 
     def _policy(self, params):
         bind = getattr(self.policy, "with_params", None)
@@ -215,7 +216,7 @@ class CriticTrainer:
     def update(self, cs: CriticState):
         c = self.cfg
         key, k_s = jax.random.split(cs.key)
-        states, _ = self.sampler.sample(cs.starts, k_s, c.batch)
+        states = shard.constrain(self.sampler.sample(cs.starts, k_s, c.batch)[0], self.mesh)
         out = skill_returns(states, self._policy(cs.policy_params), self.critics.library, self.critics.gamma,
                             trace=self.cfg.aux_coef > 0, poses=self.cfg.aux_coef == 0)
         target, rec = out[0], (out[3] if self.cfg.aux_coef > 0 else None)
