@@ -90,15 +90,17 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
 
 
 def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  devices: int | None = None):
+                  devices: int | None = None, achieved: str = "start"):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    critics = LearnedCritics(lib, passable=passable)
+    critics = LearnedCritics(lib, passable=passable, achieved=achieved)
     ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
     if passable != "learned":  # the default leaves the config (and so old runs' folders) as they were
         net["passable"] = passable
+    if achieved != "any":  # folders from before the option hold "any" critics, and keep resuming as such
+        net["achieved"] = achieved
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
@@ -120,6 +122,9 @@ def main(argv=None):
                     help="local devices to split each update's env batch over (default: all)")
     ap.add_argument("--goto-net", choices=("shared", "per-skill"), default="shared",
                     help="one GoTo network conditioned on the skill, or one network per skill")
+    ap.add_argument("--achieved", choices=("start", "any"), default="start",
+                    help="where a skill with a final action (Drop) counts as already achieved: at the agent's "
+                         "pose (start, as the oracle reads it) or at any reachable pose (any: before session 12)")
     ap.add_argument("--passable", choices=("learned", "given"), default="learned",
                     help="the critics' passable map: learned, or the motion rule read off the observation")
     ap.add_argument("--negative-map", action="store_true",
@@ -147,19 +152,19 @@ def main(argv=None):
     if a.only == "goto":
         return ghist
     ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
-                                  gs.params, a.passable, devices=a.devices)
+                                  gs.params, a.passable, devices=a.devices, achieved=a.achieved)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, training_thresholds
 
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool)
     if a.only == "export":
-        save_skills(out, gs.params, cs.params, lo, hi, a.passable)
+        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
                        lo, hi)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params, lo, hi, a.passable)
+    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
     # training times from the histories: a resumed phase reports the time it took when it ran
     meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
                 critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,

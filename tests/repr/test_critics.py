@@ -9,6 +9,7 @@ import optax
 from vfs_jax.repr.critics import LearnedCritics, classify, thresholds
 from vfs_jax.rl.policy_eval import exact_labels, skill_returns
 from vfs_jax.skills import OraclePolicy, default_library
+from vfs_jax.skills.library import GAMMA
 from vfs_jax.skills.oracle import exact_values
 from vfs_jax.skills.starts import StartSampler, filled
 from vfs_jax.vfs import skill_obs, vfs
@@ -117,6 +118,36 @@ def test_values_at_the_agent_equal_the_value_maps():
         got = jax.vmap(lambda o, t=tol: dataclasses.replace(c, tol=t).at_agent(params, o))(obs)
         np.testing.assert_allclose(np.asarray(got), np.asarray(ref), atol=1e-4)
     assert float(ref.std()) > 1e-3  # the check is not between two constant outputs
+    c_any = dataclasses.replace(c, achieved="any")  # the older reading, same check
+    ref = jax.vmap(lambda o: c_any.value_maps(params, o)[agent_pose(o.image)])(obs)
+    np.testing.assert_allclose(np.asarray(jax.vmap(lambda o: c_any.at_agent(params, o))(obs)), np.asarray(ref),
+                               atol=1e-4)
+
+
+def test_a_drop_is_never_achieved_by_walking():
+    """Hand case: Drop(key)'s goal (facing a key, hands empty) holds one turn away but not where the agent
+    stands, and it can launch nowhere. Its value is 0 (the oracle's reading: a Drop ends by dropping, and
+    it carries the key while it walks), while GoTo(key) with the same maps is gamma ** 1. `achieved="any"`
+    reads gamma for both."""
+    from vfs_jax.nets import agent_pose
+
+    class Fixed(LearnedCritics):
+        def logits(self, params, obs):  # the maps themselves are the params
+            return params
+
+    obs = skill_obs(_states(1, seed=3))
+    obs = jax.tree.map(lambda x: x[0], obs)
+    x, y, d = (int(v) for v in agent_pose(obs.image))
+    w, h = obs.image.shape[:2]
+    names = [s.name for s in LIB]
+    drop, goto = names.index("Drop(key)"), names.index("GoTo(key)")
+    logit = jnp.full((w, h, 4, len(LIB), 3), -30.0).at[..., 2].set(30.0)  # nothing achieved or launched
+    logit = logit.at[x, y, (d - 1) % 4, jnp.array([drop, goto]), 0].set(30.0)  # achieved one left turn away
+    for achieved, want_drop in (("start", 0.0), ("any", GAMMA)):
+        c = Fixed(LIB, achieved=achieved, passable="given")
+        for v in (c.at_agent(logit, obs, tol=None), c.value_maps(logit, obs)[x, y, d]):
+            np.testing.assert_allclose(float(v[drop]), want_drop, atol=1e-6)
+            np.testing.assert_allclose(float(v[goto]), GAMMA, atol=1e-6)
 
 
 def test_end_poses_face_the_skills_targets():
@@ -193,16 +224,23 @@ def test_reach_maps_give_the_values_and_the_negative_loss_reads_only_zero_return
     computes); the negative loss only counts the (state, skill) pairs whose return is 0, where reachable."""
     import optax
 
+    from vfs_jax.nets import agent_pose
     from vfs_jax.rl.policy_eval import CriticTrainer
 
-    c = LearnedCritics(LIB)
-    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
+    params = jax.tree.map(lambda x: x * 3.0, LearnedCritics(LIB).init(jax.random.PRNGKey(2)))
     obs = skill_obs(_states(4, seed=1))
-    d = jax.vmap(lambda o: c.reach_maps(params, o))(obs)
-    sig = jax.nn.sigmoid(jax.vmap(lambda o: c.logits(params, o))(obs))
-    goal = jnp.maximum(sig[..., 0], c.gamma * sig[..., 1])
-    want = jax.vmap(lambda o: c.at_agent(params, o, tol=None))(obs)
-    np.testing.assert_allclose(np.asarray((d * goal).max(axis=(1, 2, 3))), np.asarray(want), atol=1e-5)
+    for achieved in ("any", "start"):
+        c = LearnedCritics(LIB, achieved=achieved)
+        d = jax.vmap(lambda o: c.reach_maps(params, o))(obs)
+        sig = jax.nn.sigmoid(jax.vmap(lambda o: c.logits(params, o))(obs))
+        start = jnp.asarray(c.start_only)  # "start": Drop / Pickup / Open / Unlock count achieved where they stand
+        goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), c.gamma * sig[..., 1])
+        here = jax.vmap(lambda s, o: s[agent_pose(o.image)][..., 0])(sig, obs)  # [n, k] achieved at the agent
+        walk = (d * goal).max(axis=(1, 2, 3))
+        want = jax.vmap(lambda o: c.at_agent(params, o, tol=None))(obs)
+        np.testing.assert_allclose(np.asarray(jnp.where(start, jnp.maximum(here, walk), walk)), np.asarray(want),
+                                   atol=1e-5)
+        assert c.start_only.any() == (achieved == "start")
     logit = jnp.zeros((1, 2, 2, 4, 2, 3))
     w = jnp.zeros((1, 2, 2, 4, 2)).at[0, 0, 0, 0, :].set(1.0)  # one reachable pose per head
     fin = np.array([False, True])  # head 0 ends on arrival (achieved counts), head 1 on an action (launch)

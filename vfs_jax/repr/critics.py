@@ -35,6 +35,7 @@ from vfs_jax.skills.oracle import library_arrays, nav_passable
 from vfs_jax.vfs import SkillObs
 
 PASSABLE = ("learned", "given")
+ACHIEVED = ("start", "any")
 
 
 def given_passable(image: jax.Array) -> jax.Array:
@@ -97,10 +98,23 @@ class LearnedCritics:
     shared_passable: bool = True
     tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
+    achieved: str = "start"  # where a skill with a final action counts as already achieved ("any": every pose)
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
             raise ValueError(f"LearnedCritics.passable must be one of {PASSABLE}, got {self.passable!r}")
+        if self.achieved not in ACHIEVED:
+            raise ValueError(f"LearnedCritics.achieved must be one of {ACHIEVED}, got {self.achieved!r}")
+
+    @property
+    def start_only(self) -> np.ndarray:
+        """bool[k]: heads whose `achieved` counts at the agent's own pose only. A skill with a final action
+        (Drop) ends by acting, never by walking into its goal (it carries the object while it walks), so a
+        reachable pose where its goal would hold is worth nothing to it; the oracle reads its goal at the
+        start state only. GoTo's goal is its arrival, reachable by walking. `achieved="any"` (the critics
+        before session 12) lets every head's achieved count at every reachable pose."""
+        final = library_arrays(self.library)["final"] >= 0
+        return final if self.achieved == "start" else np.zeros_like(final)
 
     @property
     def dim(self) -> int:
@@ -142,9 +156,10 @@ class LearnedCritics:
         v = jnp.maximum(a, self.gamma * l)  # skills that act from where they stand
         if len(walk):
             limit = jnp.asarray(rounds[walk])[:, None, None, None]
-            vw, _ = value_iteration(a[walk], l[walk], p[walk], self.gamma, int(rounds.max()), limit, tol,
-                                    blocked="zero", combine="max")
-            v = v.at[walk].set(vw)
+            start = jnp.asarray(self.start_only[walk])[:, None, None, None]
+            vw, _ = value_iteration(jnp.where(start, 0.0, a[walk]), l[walk], p[walk], self.gamma, int(rounds.max()),
+                                    limit, tol, blocked="zero", combine="max")
+            v = v.at[walk].set(jnp.where(start, jnp.maximum(a[walk], vw), vw))
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
@@ -160,13 +175,16 @@ class LearnedCritics:
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
         logit = self.logits(params, obs)
         sig = jax.nn.sigmoid(logit)
-        goal = jnp.maximum(sig[..., 0], self.gamma * sig[..., 1])  # [W, H, 4, k]
+        start = jnp.asarray(self.start_only)
+        goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        maps = reach(self._passable(obs, sig), agent_pose(obs.image), self.gamma, counts, tol)
+        pose = agent_pose(obs.image)
+        maps = reach(self._passable(obs, sig), pose, self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]
+        v = jnp.where(start, jnp.maximum(sig[pose[0], pose[1], pose[2], :, 0], v), v)
         return (v, logit) if with_logits else v
 
     def _passable(self, obs: SkillObs, sig) -> jax.Array:

@@ -37,11 +37,12 @@ class LearnedSkills:
 OPTIONS = "critics.json"  # the critics' construction options (beside the checkpoint; absent: the defaults)
 
 
-def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned") -> pathlib.Path:
+def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned",
+                achieved: str = "start") -> pathlib.Path:
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
-    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable}))
+    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable, "achieved": achieved}))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
     with ocp.StandardCheckpointer() as ck:
@@ -59,8 +60,10 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
         raise FileNotFoundError(f"{path} not found: run `python -m experiments.train_skills --out {out}` first")
     lib = default_library()
     opts = pathlib.Path(out) / OPTIONS
-    passable = json.loads(opts.read_text()).get("passable", "learned") if opts.exists() else "learned"
-    net, critics = SkillNet(goto_ids(lib), shared=shared), LearnedCritics(lib, passable=passable)
+    opt = json.loads(opts.read_text()) if opts.exists() else {}
+    # folders written before an option existed hold critics trained without it: "learned", "any"
+    net = SkillNet(goto_ids(lib), shared=shared)
+    critics = LearnedCritics(lib, passable=opt.get("passable", "learned"), achieved=opt.get("achieved", "any"))
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
