@@ -26,6 +26,15 @@ def _header(meta):
             "\n\n")
 
 
+def _earlier(meta, rows) -> str:
+    """A note naming the rows an earlier call wrote (`train_maze.earlier_rows`), with their commit and command."""
+    old = {t: r["run"] for t, r in rows.items() if r.get("run", {}).get("command") not in (None, meta["command"])}
+    if not old:
+        return ""
+    return "\nRows from earlier calls (merged, same preset and skills): " + "; ".join(
+        f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`" for t, r in old.items()) + ".\n"
+
+
 def vfs_label(meta) -> str:
     """What Z(s) and the skills were: the oracle VFS, or which parts were learned."""
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
@@ -61,6 +70,7 @@ def table1_md(meta, rows, paper, cols) -> str:
                    f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |\n")
     out.append("\nKeyCorridor-* ends on picking up the ball (MiniGrid's task), KeyCorridorGoal-* on reaching the goal "
                "square that replaces it; the paper's KC columns are shown beside both.\n")
+    out.append(_earlier(meta, rows))
     return "".join(out)
 
 
@@ -80,6 +90,7 @@ def table2_md(meta, rows, transfer, paper) -> str:
         tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
         out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "
                    f"| {tgt} |\n")
+    out.append(_earlier(meta, rows))
     return "".join(out)
 
 

@@ -308,12 +308,15 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "skills": skills_dir or None}
+            "critic_gate": a.critic_gate, "skills": skills_dir or None,
+            "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
           file=sys.stderr)
 
-    table1, table2, sweep_log, curves, trained = {}, {}, {}, {}, {}
+    meta["seeds"] = preset.seeds
+    table1, table2, sweep_log, curves = earlier_rows(results, meta, tasks)
+    trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
                      skills_dir=skills_dir).train()
@@ -323,6 +326,7 @@ def main(argv=None):
         table1[task]["config"] = tr.p.sweep[best]
         table1[task]["chunks"] = tr.p.chunks
         table1[task]["train_s"] = tr.train_s
+        table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command")}
         sweep_log[task] = {"configs": list(tr.p.sweep), "validation_success": getattr(tr, "sweep_scores", None),
                            "chosen": best}
         curves[task] = tr.history
@@ -332,6 +336,7 @@ def main(argv=None):
         if preset.transfer and task == preset.transfer[0]:  # Table 2 as soon as its source is trained
             for t in preset.transfer[1]:
                 table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+                table2[t]["run"] = table1[task]["run"]
         for t in table2:  # HRL-Target: the target task's own trained policy, once it exists
             if t in table1:
                 table2[t]["hrl_target"] = table1[t]["eps_0.05"]
@@ -341,6 +346,35 @@ def main(argv=None):
         write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, table1,
                       table2, sweep_log, curves)
     return table1, table2
+
+
+MERGE_KEYS = ("preset", "critics", "policies", "critic_gate", "skills", "seeds")
+
+
+def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
+    """(table1, table2, sweeps, curves) rows that `results` already holds for tasks this call does not
+    train, when they come from the same kind of run (`MERGE_KEYS`): a call on a few tasks then adds its
+    rows to the table instead of replacing it. Each row keeps its own commit, date and command ("run")."""
+    import json
+
+    f = results / "table1.json"
+    if not f.exists():
+        return {}, {}, {}, {}
+    old = json.loads(f.read_text())
+    if any(old.get(k) != meta.get(k) for k in MERGE_KEYS):
+        return {}, {}, {}, {}
+    keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
+    run = {k: old.get(k) for k in ("commit", "date", "command")}
+    t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
+    t2_file = results / "table2.json"
+    t2 = json.loads(t2_file.read_text()).get("rows", {}) if t2_file.exists() else {}
+    src = meta.get("transfer_source")
+    t2 = {} if src in tasks else {t: {"run": run, **r} for t, r in t2.items()}
+    sweeps = keep(json.loads((results / "sweep.json").read_text()).get("sweeps", {})) if (
+        results / "sweep.json").exists() else {}
+    curves = keep(json.loads((results / "curves.json").read_text()).get("curves", {})) if (
+        results / "curves.json").exists() else {}
+    return t1, t2, sweeps, curves
 
 
 def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):

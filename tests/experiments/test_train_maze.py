@@ -59,3 +59,25 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     assert kc.chunks == 60 and all(c["eps_decay_iters"] == 6000 for c in kc.sweep)
     assert [dict(c, eps_decay_iters=0) for c in kc.sweep] == [dict(c, eps_decay_iters=0) for c in cpu.sweep]
     assert cpu.for_task("MultiRoom-N6") is cpu and cpu.chunks == 20
+
+
+def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_path):
+    from experiments.maze_tables import table1_md
+    from vfs_jax.run import write_json
+
+    meta = {"preset": "cpu", "critics": "oracle", "policies": "oracle", "critic_gate": False, "skills": None,
+            "seeds": 2, "commit": "aaa", "date": "2026-12-01", "command": "python -m experiments.train_maze --x",
+            "transfer_source": "KeyCorridorGoal-S6R3"}
+    row = {"eps_0.05": {"success": 1.0, "ci95": [0.9, 1.0], "spl": 0.9, "mean_skills": 3.0, "n": 40},
+           "eps_0.0": {"success": 1.0, "ci95": [0.9, 1.0], "spl": 0.9, "mean_skills": 3.0, "n": 40}}
+    write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
+    write_json(tmp_path / "table2.json", {**meta, "rows": {"MultiRoom-N4-S5": row}})
+    now = {**meta, "commit": "bbb", "command": "python -m experiments.train_maze --y"}
+    t1, t2, _, _ = T.earlier_rows(tmp_path, now, ("MultiRoom-N6",))
+    assert list(t1) == ["MultiRoom-N2-S4"] and t1["MultiRoom-N2-S4"]["run"]["commit"] == "aaa"
+    assert list(t2) == ["MultiRoom-N4-S5"]  # its source is not retrained by this call
+    assert T.earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
+    assert T.earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
+    md = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {**t1, "MultiRoom-N6": row},
+                   T.PAPER, T.PAPER_COL)
+    assert "Rows from earlier calls" in md and "MultiRoom-N2-S4: commit aaa" in md and "MultiRoom-N6:" not in md
