@@ -125,11 +125,12 @@ def main(argv=None):
     ap.add_argument("--achieved", choices=("start", "any"), default="start",
                     help="where a skill with a final action (Drop) counts as already achieved: at the agent's "
                          "pose (start, as the oracle reads it) or at any reachable pose (any: before session 12)")
-    ap.add_argument("--passable", choices=("learned", "given"), default="learned",
-                    help="the critics' passable map: learned, or the motion rule read off the observation")
-    ap.add_argument("--negative-map", action="store_true",
+    ap.add_argument("--passable", choices=("learned", "given"), default="given",
+                    help="the critics' passable map: the motion rule read off the observation (given, the "
+                         "default since session 13), or learned")
+    ap.add_argument("--negative-map", action=argparse.BooleanOptionalAction, default=True,
                     help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
-                         "the skill (CriticConfig.negative_coef = 1)")
+                         "the skill (CriticConfig.negative_coef = 1; on by default, --no-negative-map for off)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")
