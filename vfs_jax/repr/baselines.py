@@ -1,0 +1,145 @@
+"""The representation baselines' objectives (paper §5.1, App. A.1): what an encoder learns from when it
+does not learn the skills' values. Each is a frozen dataclass with `init(key) -> params` (a dict whose
+"encoder" entry is the `Encoder`'s params), `loss(params, batch, key) -> (loss, metrics)` over a batch
+of observation transitions {"obs", "next"} (`vfs_jax.repr.dataset`), and `embed` (the `Encoder`).
+
+- `AE`: reconstruct every cell's (type, colour, state) and the carried object (cross-entropy).
+- `CPC`: InfoNCE (van den Oord et al. 2018) between an observation's embedding and the next one's along
+  a skill rollout, a bilinear score, the batch's other next observations as negatives.
+Trained offline by `vfs_jax.repr.fit`; `save_encoder` / `load_encoder` put the encoder on disk for the
+DDQN (`experiments.train_maze --repr`).
+"""
+
+import json
+import pathlib
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from envs.maze import constants as C
+from vfs_jax.nets import N_TYPES
+from vfs_jax.repr.encoders import SIZE, Encoder, GridDecoder, padded
+from vfs_jax.vfs import SkillObs
+
+METHODS = ("ae", "cpc")
+
+
+def reconstruction_loss(cells, carry, obs: SkillObs) -> jax.Array:
+    """Mean over the batch of the per-cell cross-entropies of (type, colour, state), averaged over the
+    cells, plus the carried object's (type, colour) cross-entropy. `obs` is padded to the logits' grid."""
+    t, col, st = (obs.image[..., i].astype(jnp.int32) for i in range(3))
+    split = (N_TYPES, N_TYPES + C.NUM_COLORS)
+    lt, lc, ls = jnp.split(cells, split, axis=-1)
+    ce = optax.softmax_cross_entropy_with_integer_labels
+    per_cell = ce(lt, t) + ce(lc, col) + ce(ls, st)
+    ct, cc = jnp.split(carry, (N_TYPES,), axis=-1)
+    per_carry = ce(ct, obs.carrying[..., 0].astype(jnp.int32)) + ce(cc, obs.carrying[..., 1].astype(jnp.int32))
+    return per_cell.mean(axis=(-2, -1)).mean() + per_carry.mean()
+
+
+def cell_accuracy(cells, obs: SkillObs) -> jax.Array:
+    """Fraction of cells whose (type, colour, state) are all decoded right."""
+    split = (N_TYPES, N_TYPES + C.NUM_COLORS)
+    pred = [jnp.argmax(x, axis=-1) for x in jnp.split(cells, split, axis=-1)]
+    ok = jnp.ones(pred[0].shape, bool)
+    for i, p in enumerate(pred):
+        ok = ok & (p == obs.image[..., i].astype(jnp.int32))
+    return ok.mean()
+
+
+def info_nce(anchors, positives, w) -> tuple[jax.Array, jax.Array]:
+    """(loss, accuracy): InfoNCE with bilinear scores s_ij = a_i W p_j; row i's positive is p_i, the other
+    rows' positives its negatives. Accuracy: how often the positive scores highest."""
+    scores = anchors @ w @ positives.T
+    labels = jnp.arange(anchors.shape[0])
+    loss = optax.softmax_cross_entropy_with_integer_labels(scores, labels).mean()
+    return loss, (jnp.argmax(scores, axis=-1) == labels).mean()
+
+
+@dataclass(frozen=True)
+class AE:
+    """An autoencoder: encoder to `dim`, `GridDecoder` back to the cells."""
+
+    dim: int = 13
+    size: int = SIZE
+    embed: Encoder = field(init=False)
+    name = "ae"
+
+    def __post_init__(self):
+        object.__setattr__(self, "embed", Encoder(self.dim, self.size))
+
+    @property
+    def decoder(self) -> GridDecoder:
+        return GridDecoder(self.size)
+
+    def init(self, key):
+        ke, kd = jax.random.split(key)
+        return {"encoder": self.embed.init(ke), "decoder": self.decoder.init(kd, jnp.zeros((1, self.dim)))}
+
+    def loss(self, params, batch, key):
+        obs = padded(batch["obs"], self.size)
+        cells, carry = self.decoder.apply(params["decoder"], self.embed(params["encoder"], obs))
+        return reconstruction_loss(cells, carry, obs), {"cell_accuracy": cell_accuracy(cells, obs)}
+
+
+@dataclass(frozen=True)
+class CPC:
+    """Contrastive predictive coding over one step: InfoNCE between Z(o_t) and Z(o_t+1)."""
+
+    dim: int = 13
+    size: int = SIZE
+    embed: Encoder = field(init=False)
+    name = "cpc"
+
+    def __post_init__(self):
+        object.__setattr__(self, "embed", Encoder(self.dim, self.size))
+
+    def init(self, key):
+        return {"encoder": self.embed.init(key), "w": jnp.eye(self.dim, dtype=jnp.float32)}
+
+    def loss(self, params, batch, key):
+        za = self.embed(params["encoder"], batch["obs"])
+        zp = self.embed(params["encoder"], batch["next"])
+        loss, acc = info_nce(za, zp, params["w"])
+        return loss, {"accuracy": acc}
+
+
+def make(method: str, dim: int = 13, size: int = SIZE):
+    """The objective of a baseline by name; a ValueError names the allowed ones."""
+    if method not in METHODS:
+        raise ValueError(f"representation method must be one of {METHODS}, got {method!r}")
+    return {"ae": AE, "cpc": CPC}[method](dim, size)
+
+
+INFO = "encoder.json"
+
+
+def save_encoder(out, method: str, embed: Encoder, params) -> pathlib.Path:
+    """Write a trained encoder to `<out>/encoder` (orbax) with its construction in `<out>/encoder.json`."""
+    import orbax.checkpoint as ocp
+
+    out = pathlib.Path(out)
+    path = (out / "encoder").resolve()
+    with ocp.StandardCheckpointer() as ck:
+        ck.save(path, params, force=True)
+    (out / INFO).write_text(json.dumps({"method": method, "dim": embed.dim, "size": embed.size,
+                                        "features": embed.features, "hidden": embed.hidden}))
+    return path
+
+
+def load_encoder(out) -> tuple[str, Encoder, dict]:
+    """(method, embed, params) of a `train_repr --out` folder; a clear error when it is missing."""
+    import orbax.checkpoint as ocp
+
+    out = pathlib.Path(out)
+    if not (out / INFO).exists():
+        raise FileNotFoundError(f"{out / INFO} not found: run `python -m experiments.train_repr --out {out}` first")
+    info = json.loads((out / INFO).read_text())
+    embed = Encoder(info["dim"], info["size"], info["features"], info["hidden"])
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, embed.init(jax.random.PRNGKey(0)))
+    with ocp.StandardCheckpointer() as ck:
+        params = ck.restore((out / "encoder").resolve(), abstract)
+    return info["method"], embed, jax.tree.map(np.asarray, params)

@@ -1,0 +1,138 @@
+"""Baseline encoders of the maze observation (paper §5.1, App. A.1): a k-d embedding learned without
+the skills' values, behind the same `embed(params, obs)` interface as the critics.
+
+Every encoder reads the `SkillObs` padded with walls to `size` x `size` (25: the largest task), so one
+trained on KeyCorridor (16x16) runs on MultiRoom (25x25) unchanged. The cells' (type, colour, state)
+are embedded, never fed as floats. `GridEncoder` is the DQN-style body of the Raw baseline and the
+encoder of AE / CPC / VAE / CURL: three 3x3 convolutions (strides 1, 2, 2: 25 -> 13 -> 7, kernels that
+suit 7x7 to 25x25 grids, where Atari's 8x8 / stride 4 would not) and two dense layers. `GridDecoder`
+maps an embedding back to per-cell logits, for the autoencoders.
+"""
+
+from dataclasses import dataclass, field
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from envs.maze import constants as C
+from vfs_jax.nets import N_TYPES, Conv3x3, pad_grid
+from vfs_jax.repr.base import zero_loss
+from vfs_jax.vfs import SkillObs
+
+SIZE = 25
+N_STATES = 4  # the state channel: a door's open / closed / locked, or the agent's direction (0-3)
+
+
+def padded(obs: SkillObs, size: int = SIZE) -> SkillObs:
+    """The observation with its grid padded to size x size with walls (any leading dims)."""
+    return SkillObs(image=pad_grid(obs.image, size), carrying=obs.carrying)
+
+
+def _down(n: int) -> int:
+    half = (n + 1) // 2  # a stride-2 SAME convolution: ceil(n / 2)
+    return (half + 1) // 2
+
+
+class CellEmbed(nn.Module):
+    """f32[..., W, H, F] from the image's (type, colour, state) indices, plus f32[..., F] for the carried
+    object (type, colour)."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, image, carrying):
+        f = self.features
+        t, col, st = (image[..., i].astype(jnp.int32) for i in range(3))
+        cells = (nn.Embed(N_TYPES, f, name="type")(t) + nn.Embed(C.NUM_COLORS, f, name="colour")(col)
+                 + nn.Embed(N_STATES, f, name="state")(st))
+        carry = (nn.Embed(N_TYPES, f, name="carry_type")(carrying[..., 0].astype(jnp.int32))
+                 + nn.Embed(C.NUM_COLORS, f, name="carry_colour")(carrying[..., 1].astype(jnp.int32)))
+        return cells, carry
+
+
+class GridEncoder(nn.Module):
+    """f32[..., out] from a padded observation: cell embedding, 3 convolutions, 2 dense layers."""
+
+    out: int = 13
+    features: int = 32
+    hidden: int = 256
+
+    @nn.compact
+    def __call__(self, image, carrying):
+        cells, carry = CellEmbed(self.features, name="embed")(image, carrying)
+        h = nn.relu(Conv3x3(self.features, name="conv0")(cells))
+        h = nn.relu(Conv3x3(self.features, strides=2, name="conv1")(h))
+        h = nn.relu(Conv3x3(self.features, strides=2, name="conv2")(h))
+        h = h.reshape(h.shape[:-3] + (-1,))
+        h = nn.relu(nn.Dense(self.hidden, name="fc0")(jnp.concatenate([h, carry], axis=-1)))
+        return nn.Dense(self.out, name="fc1")(h)
+
+
+class GridDecoder(nn.Module):
+    """Per-cell logits of (type, colour, state) [..., size, size, N_TYPES + NUM_COLORS + N_STATES] and of the
+    carried (type, colour) [..., N_TYPES + NUM_COLORS] from an embedding: the encoder's shape reversed."""
+
+    size: int = SIZE
+    features: int = 32
+    hidden: int = 256
+
+    @nn.compact
+    def __call__(self, z):
+        s, f = _down(self.size), self.features
+        h = nn.relu(nn.Dense(self.hidden, name="fc0")(z))
+        carry = nn.Dense(N_TYPES + C.NUM_COLORS, name="carry")(h)
+        h = nn.relu(nn.Dense(s * s * f, name="fc1")(h)).reshape(z.shape[:-1] + (s, s, f))
+        h = jnp.repeat(jnp.repeat(h, 4, axis=-3), 4, axis=-2)[..., : self.size, : self.size, :]
+        h = nn.relu(Conv3x3(f, name="conv0")(h))
+        cells = Conv3x3(N_TYPES + C.NUM_COLORS + N_STATES, name="conv1")(h)
+        return cells, carry
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """A trained `GridEncoder` as an `Embed`: `dim` outputs per observation of any grid up to `size`.
+    `params` are the encoder module's own (the "encoder" entry of a baseline's parameters)."""
+
+    dim: int = 13
+    size: int = SIZE
+    features: int = 32
+    hidden: int = 256
+    net: GridEncoder = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.dim < 1 or self.size < 1:
+            raise ValueError(f"Encoder needs dim >= 1 and size >= 1, got dim={self.dim}, size={self.size}")
+        object.__setattr__(self, "net", GridEncoder(self.dim, self.features, self.hidden))
+
+    def init(self, key: jax.Array):
+        img = jnp.zeros((1, self.size, self.size, 3), jnp.uint8)
+        return self.net.init(key, img, jnp.zeros((1, 2), jnp.uint8))
+
+    def __call__(self, params, obs: SkillObs) -> jax.Array:
+        o = padded(obs, self.size)
+        return self.net.apply(params, o.image, o.carrying)
+
+    aux_loss = staticmethod(zero_loss)
+
+
+@dataclass(frozen=True)
+class Concat:
+    """Z(s) beside another embedding (the appendix's VFS + X rows): [Z, X], params (z_params, x_params)."""
+
+    z: object
+    x: object
+
+    @property
+    def dim(self) -> int:
+        return self.z.dim + self.x.dim
+
+    def init(self, key: jax.Array):
+        kz, kx = jax.random.split(key)
+        return self.z.init(kz), self.x.init(kx)
+
+    def __call__(self, params, obs: SkillObs) -> jax.Array:
+        return jnp.concatenate([self.z(params[0], obs).astype(jnp.float32),
+                                self.x(params[1], obs).astype(jnp.float32)], axis=-1)
+
+    aux_loss = staticmethod(zero_loss)
