@@ -5,6 +5,8 @@ import pathlib
 
 import numpy as np
 
+from vfs_jax.run import write_json
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CEILINGS = (ROOT / "docs" / "oracle_ceiling_cpu.json", ROOT / "docs" / "oracle_ceiling_goal_cpu.json")  # oracle_ceiling
 
@@ -21,7 +23,10 @@ def _header(meta):
     return (f"Command: `{meta['command']}`; preset `{meta['preset']}`"
             f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
             f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
-            f"{meta.get('wall_s', 0) / 60:.1f} min; critics `{meta['critics']}`, policies `{meta['policies']}`."
+            f"{meta.get('wall_s', 0) / 60:.1f} min; "
+            + (f"representation `{meta['repr']}`" if meta.get("repr", "vfs") != "vfs"
+               else f"critics `{meta['critics']}`")
+            + f", policies `{meta['policies']}`."
             f"{PARTIAL if meta.get('partial') else ''}"
             "\n\n")
 
@@ -35,9 +40,19 @@ def _earlier(meta, rows) -> str:
         f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`" for t, r in old.items()) + ".\n"
 
 
+REPR_ROWS = {"vfs": "VFS", "ae": "AE", "cpc": "CPC"}  # train_maze --repr -> the paper's row
+
+
+def paper_row(meta) -> str:
+    """The paper's row to show beside ours: VFS, or the baseline's."""
+    return REPR_ROWS[meta.get("repr", "vfs")]
+
+
 def vfs_label(meta) -> str:
-    """What Z(s) and the skills were: the oracle VFS, or which parts were learned."""
+    """What Z(s) and the skills were: the oracle VFS, which parts were learned, or a baseline encoder."""
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
+    if meta.get("repr", "vfs") != "vfs":
+        return f"{paper_row(meta)} embedding, {p} policies"
     if (c, p) == ("oracle", "oracle"):
         return "oracle VFS"
     return f"{c} critics, {p} policies"
@@ -49,20 +64,24 @@ def table1_md(meta, rows, paper, cols) -> str:
         if path.exists():
             ceiling.update({r["task"]: r for r in json.loads(path.read_text()).get("rows", [])})
     p1, pspl = paper["table1_success"], paper["appendix_spl_and_combinations"]
-    out = ["# Table 1: success rate (and SPL) of VFS + DDQN\n\n", _header(meta),
+    row = paper_row(meta)
+    out = [f"# Table 1: success rate (and SPL) of {row} + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
            "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. "
            + ("This row is the oracle VFS: exact critics, oracle skill policies."
               if vfs_label(meta) == "oracle VFS" else
+              f"This row: {vfs_label(meta)}; the encoder (`{meta.get('repr_dir')}`) was trained offline by "
+              "`experiments.train_repr` without the skills' values, under the same DDQN and skills as the VFS rows."
+              if row != "VFS" else
               f"This row: {vfs_label(meta)} (learned: from `{meta.get('skills')}`, trained by "
               "`experiments.train_skills`; oracle: exact values / BFS policies).") + "\n\n",
-           f"| task | paper VFS | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
+           f"| task | paper {row} | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
            "skills/ep | "
            "scripted ceiling | n |\n|---|---|---|---|---|---|---|---|---|\n"]
     for task, r in rows.items():
         col = cols[task]
-        ps = p1["rows"]["VFS"][p1["columns"].index(col)]
-        spl_p = pspl["rows"]["VFS"][pspl["columns"].index(col)] if col in pspl["columns"] else None
+        ps = p1["rows"][row][p1["columns"].index(col)]
+        spl_p = pspl["rows"][row][pspl["columns"].index(col)] if col in pspl["columns"] else None
         e, g = r["eps_0.05"], r["eps_0.0"]
         ceil = ceiling.get(task, {}).get("success")
         out.append(f"| {task} | {ps:.2f} | {_fmt(e)} | {_fmt(g)} | {e['spl']:.2f} | "
@@ -80,12 +99,12 @@ def table2_md(meta, rows, transfer, paper) -> str:
     if not rows:
         return "".join(out + ["Not run in this invocation (the source task was not trained).\n"])
     out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets.\n\n"
-               "| target | paper VFS | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) | SPL | "
-               "ours HRL-Target |\n|---|---|---|---|---|---|---|\n")
+               f"| target | paper {paper_row(meta)} | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) "
+               "| SPL | ours HRL-Target |\n|---|---|---|---|---|---|---|\n")
     cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
     for t, r in rows.items():
         c = cols.get(t)
-        pv = f"{p2['rows']['VFS'][p2['columns'].index(c)]:.2f}" if c else ""
+        pv = f"{p2['rows'][paper_row(meta)][p2['columns'].index(c)]:.2f}" if c else ""
         ph = f"{p2['rows']['HRL-Target'][p2['columns'].index(c)]:.2f}" if c else ""
         tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
         out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "
@@ -148,6 +167,49 @@ def main(argv=None):
     (res / "table2.md").write_text(table2_md({**meta, **{k: t2[k] for k in ("wall_s",) if k in t2}}, t2["rows"],
                                              preset.transfer, PAPER))
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
+
+
+MERGE_KEYS = ("preset", "repr", "critics", "policies", "critic_gate", "skills", "seeds")
+
+
+def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
+    """(table1, table2, sweeps, curves) rows that `results` already holds for tasks this call does not
+    train, when they come from the same kind of run (`MERGE_KEYS`): a call on a few tasks then adds its
+    rows to the table instead of replacing it. Each row keeps its own commit, date and command ("run")."""
+    f = results / "table1.json"
+    if not f.exists():
+        return {}, {}, {}, {}
+    old = json.loads(f.read_text())
+    default = {"repr": "vfs"}  # tables written before a key existed hold its default
+    if any(old.get(k, default.get(k)) != meta.get(k, default.get(k)) for k in MERGE_KEYS):
+        return {}, {}, {}, {}
+    keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
+    run = {k: old.get(k) for k in ("commit", "date", "command")}
+    t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
+    t2_file = results / "table2.json"
+    t2 = json.loads(t2_file.read_text()).get("rows", {}) if t2_file.exists() else {}
+    src = meta.get("transfer_source")
+    t2 = {} if src in tasks else {t: {"run": run, **r} for t, r in t2.items()}
+    sweeps = keep(json.loads((results / "sweep.json").read_text()).get("sweeps", {})) if (
+        results / "sweep.json").exists() else {}
+    curves = keep(json.loads((results / "curves.json").read_text()).get("curves", {})) if (
+        results / "curves.json").exists() else {}
+    return t1, t2, sweeps, curves
+
+
+def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):
+    from experiments.train_maze import PAPER, PAPER_COL
+
+    results.mkdir(parents=True, exist_ok=True)
+    write_json(results / "table1.json", {**meta, "rows": table1, "paper": PAPER["table1_success"],
+                                         "paper_spl": PAPER["appendix_spl_and_combinations"]})
+    write_json(results / "table2.json", {**meta, "source": preset.transfer[0] if preset.transfer else None,
+                                         "rows": table2, "paper": PAPER["table2_zero_shot_from_KC7_success"]})
+    write_json(results / "sweep.json", {**meta, "sweeps": sweep_log})
+    write_json(results / "curves.json", {**meta, "curves": curves})
+    (results / "table1.md").write_text(table1_md(meta, table1, PAPER, PAPER_COL))
+    (results / "table2.md").write_text(table2_md(meta, table2, preset.transfer, PAPER))
+    learning_curves(results, curves, preset)
 
 
 if __name__ == "__main__":

@@ -29,11 +29,12 @@ from tqdm import tqdm
 
 import envs.maze as M
 from experiments import runinfo
+from experiments.maze_tables import earlier_rows, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
 from vfs_jax.rl.ddqn import DDQNConfig, HParams, Trainer
-from vfs_jax.run import Run, write_json
+from vfs_jax.run import Run
 from vfs_jax.skills import OraclePolicy, default_library
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -45,6 +46,7 @@ PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6":
              "KeyCorridorGoal-S6R3": "KC7"}
 CRITICS = ("learned", "oracle")
 POLICIES = ("learned", "oracle")
+REPRS = ("vfs", "ae", "cpc")  # Z(s), or a baseline encoder (`experiments.train_repr`)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,18 +125,35 @@ def _skills(skills_dir: str):
     return load_skills(skills_dir)
 
 
-def skills_fingerprint(skills_dir: str) -> str:
-    """A short hash of a learned library's params and thresholds (part of a run's config, so a DDQN
-    checkpoint is never resumed over other skills)."""
+def fingerprint(tree) -> str:
+    """A short hash of a pytree's arrays (part of a run's config, so a DDQN checkpoint is never resumed
+    over other skills or another encoder)."""
     import hashlib
 
+    return hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(tree))).hexdigest()[:12]
+
+
+def skills_fingerprint(skills_dir: str) -> str:
     sk = _skills(skills_dir)
-    leaves = jax.tree.leaves((sk.policy.params, sk.critic_params, sk.lo, sk.hi))
-    return hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()[:12]
+    return fingerprint((sk.policy.params, sk.critic_params, sk.lo, sk.hi))
 
 
-def combo(critics: str, policies: str) -> str:
-    """The sub-folder of a (critics, policies) choice: '' for the oracle VFS."""
+@functools.lru_cache(maxsize=None)
+def _encoder(repr_dir: str):
+    from vfs_jax.repr.baselines import load_encoder
+
+    return load_encoder(repr_dir)
+
+
+def encoder_fingerprint(repr_dir: str) -> str:
+    return fingerprint(_encoder(repr_dir)[2])
+
+
+def combo(critics: str, policies: str, rep: str = "vfs") -> str:
+    """The sub-folder of a (critics, policies) choice: '' for the oracle VFS; a baseline's name (with
+    `_learned-policies`) for a baseline encoder."""
+    if rep != "vfs":
+        return rep + ("_learned-policies" if policies == "learned" else "")
     if (critics, policies) == ("oracle", "oracle"):
         return ""
     return "learned" if (critics, policies) == ("learned", "learned") else f"critics-{critics}_policies-{policies}"
@@ -142,9 +161,10 @@ def combo(critics: str, policies: str) -> str:
 
 @functools.lru_cache(maxsize=None)
 def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = "",
-              mesh=None):
+              mesh=None, repr_dir: str = ""):
     """The trainer of a task and its jitted, vmapped init / chunk (built once per process). With a mesh whose
-    env axis has several devices, each run's env groups are split over it and its runs over the run axis."""
+    env axis has several devices, each run's env groups are split over it and its runs over the run axis.
+    `repr_dir`: a baseline encoder (`train_repr --out`) in place of Z(s)."""
     lib = default_library()
     embed, eparams, policy = OracleCritics(lib), (), OraclePolicy(lib)
     if "learned" in (critics, policies):
@@ -153,6 +173,8 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             embed, eparams = sk.embed()
         if policies == "learned":
             policy = sk.policy
+    if repr_dir:
+        _, embed, eparams = _encoder(repr_dir)
     gate_lo = None
     if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
@@ -166,14 +188,14 @@ class TaskRun:
     """One task's vmapped training (all configs x seeds) and its evaluations."""
 
     def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None,
-                 critics: str = "oracle", policies: str = "oracle", skills_dir: str = ""):
+                 critics: str = "oracle", policies: str = "oracle", skills_dir: str = "", repr_dir: str = ""):
         preset = preset.for_task(task)
         self.p, self.task = preset, task
         self.env = M.make(task)
         n_dev = len(jax.local_devices()) if devices is None else devices
         self.mesh = shard.mesh(n_dev, envs=shard.env_devices(n_dev, preset.ddqn.env_shards))
         self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir,
-                                                                     self.mesh)
+                                                                     self.mesh, repr_dir)
         hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
         self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
         self.hp = shard.put(shard.pad(hp, self.n_real, self.mesh), self.mesh)
@@ -185,6 +207,8 @@ class TaskRun:
                   "critics": critics, "policies": policies}
         if "learned" in (critics, policies):
             config["skills"] = skills_fingerprint(skills_dir)
+        if repr_dir:
+            config["encoder"] = encoder_fingerprint(repr_dir)
         self.run = Run(out / task, config)
 
     def _eval_fn(self, env):
@@ -267,6 +291,11 @@ def main(argv=None):
     ap.add_argument("--skills", default=None,
                     help="train_skills folder of the learned critics / policies (default runs/skills/<preset>; "
                          "trained there when missing)")
+    ap.add_argument("--repr", choices=REPRS, default="vfs",
+                    help="what the DDQN reads: Z(s) (vfs), or a baseline encoder trained offline (ae, cpc)")
+    ap.add_argument("--repr-dir", default=None,
+                    help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
+                         "missing)")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
     ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
@@ -288,14 +317,25 @@ def main(argv=None):
         preset = dataclasses.replace(preset, seeds=a.seeds)
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
-    sub = combo(a.critics, a.policies)
+    if a.repr != "vfs" and (a.critics != "oracle" or a.critic_gate):
+        raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
+                         "not apply (the skills keep their own initiation)")
+    sub = combo(a.critics, a.policies, a.repr)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
         results = pathlib.Path(a.out) / "results"
     results = pathlib.Path(a.results) if a.results else results / sub
-    skills_dir = ""
-    if sub:
+    skills_dir, repr_dir = "", ""
+    if a.repr != "vfs":
+        from experiments import train_repr
+
+        repr_dir = str(pathlib.Path(a.repr_dir) if a.repr_dir else train_repr.default_out(a.repr, preset.name))
+        if not (pathlib.Path(repr_dir) / "encoder.json").exists():
+            print(f"no encoder in {repr_dir}: training it (train_repr --method {a.repr} --preset {preset.name})",
+                  file=sys.stderr)
+            train_repr.main(["--method", a.repr, "--preset", preset.name, "--out", repr_dir])
+    if "learned" in (a.critics, a.policies):
         skills_dir = str(pathlib.Path(a.skills or f"runs/skills/{preset.name}"))
         if not (pathlib.Path(skills_dir) / "skills").exists():
             from experiments import train_skills
@@ -308,7 +348,7 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "skills": skills_dir or None,
+            "critic_gate": a.critic_gate, "skills": skills_dir or None, "repr": a.repr, "repr_dir": repr_dir or None,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
@@ -319,7 +359,7 @@ def main(argv=None):
     trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
-                     skills_dir=skills_dir).train()
+                     skills_dir=skills_dir, repr_dir=repr_dir).train()
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}
@@ -346,50 +386,6 @@ def main(argv=None):
         write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, table1,
                       table2, sweep_log, curves)
     return table1, table2
-
-
-MERGE_KEYS = ("preset", "critics", "policies", "critic_gate", "skills", "seeds")
-
-
-def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
-    """(table1, table2, sweeps, curves) rows that `results` already holds for tasks this call does not
-    train, when they come from the same kind of run (`MERGE_KEYS`): a call on a few tasks then adds its
-    rows to the table instead of replacing it. Each row keeps its own commit, date and command ("run")."""
-    import json
-
-    f = results / "table1.json"
-    if not f.exists():
-        return {}, {}, {}, {}
-    old = json.loads(f.read_text())
-    if any(old.get(k) != meta.get(k) for k in MERGE_KEYS):
-        return {}, {}, {}, {}
-    keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
-    run = {k: old.get(k) for k in ("commit", "date", "command")}
-    t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
-    t2_file = results / "table2.json"
-    t2 = json.loads(t2_file.read_text()).get("rows", {}) if t2_file.exists() else {}
-    src = meta.get("transfer_source")
-    t2 = {} if src in tasks else {t: {"run": run, **r} for t, r in t2.items()}
-    sweeps = keep(json.loads((results / "sweep.json").read_text()).get("sweeps", {})) if (
-        results / "sweep.json").exists() else {}
-    curves = keep(json.loads((results / "curves.json").read_text()).get("curves", {})) if (
-        results / "curves.json").exists() else {}
-    return t1, t2, sweeps, curves
-
-
-def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):
-    from experiments.maze_tables import learning_curves, table1_md, table2_md
-
-    results.mkdir(parents=True, exist_ok=True)
-    write_json(results / "table1.json", {**meta, "rows": table1, "paper": PAPER["table1_success"],
-                                         "paper_spl": PAPER["appendix_spl_and_combinations"]})
-    write_json(results / "table2.json", {**meta, "source": preset.transfer[0] if preset.transfer else None,
-                                         "rows": table2, "paper": PAPER["table2_zero_shot_from_KC7_success"]})
-    write_json(results / "sweep.json", {**meta, "sweeps": sweep_log})
-    write_json(results / "curves.json", {**meta, "curves": curves})
-    (results / "table1.md").write_text(table1_md(meta, table1, PAPER, PAPER_COL))
-    (results / "table2.md").write_text(table2_md(meta, table2, preset.transfer, PAPER))
-    learning_curves(results, curves, preset)
 
 
 if __name__ == "__main__":

@@ -53,7 +53,7 @@ def test_reconstruction_loss_is_zero_when_exact_and_log_k_when_uniform():
 def test_transitions_follow_one_skill_execution(data):
     obs, nxt = data["obs"], data["next"]
     n = obs.image.shape[0]
-    assert 0.5 * 384 <= n <= 384 and obs.image.dtype == np.uint8
+    assert n == 384 and obs.image.dtype == np.uint8
     chex.assert_shape([obs.image, nxt.image], (n, 7, 7, 3))
     chex.assert_shape([obs.carrying, nxt.carrying], (n, 2))
     moved = (obs.image != nxt.image).any(axis=(1, 2, 3)) | (obs.carrying != nxt.carrying).any(axis=1)

@@ -1,0 +1,112 @@
+"""Offline maze baselines (paper §5.1, App. A.1): an AE or CPC encoder trained on observation transitions
+from all maze tasks (the skills executed open loop), for the DDQN (`train_maze --repr ae|cpc`).
+
+    python -m experiments.train_repr --method ae|cpc [--preset smoke|cpu|full] [--out DIR] [--results DIR]
+
+Collects the transitions (`vfs_jax.repr.dataset`, 10^5 in `cpu` / `full` as in the paper; a held-out set
+from another seed), trains with `vfs_jax.repr.fit` chunk by chunk (orbax checkpoints in `<out>/fit`,
+re-running resumes), then writes the encoder to `<out>/encoder` and metrics (training curve, held-out
+loss and accuracy) to `<results>/metrics.json`. `smoke` writes under --out only.
+"""
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+
+import jax
+import numpy as np
+
+from experiments import runinfo
+from vfs_jax.repr import baselines as B
+from vfs_jax.repr.dataset import collect
+from vfs_jax.repr.fit import OfflineConfig, OfflineFit
+from vfs_jax.run import Run, run_chunks, write_json
+from vfs_jax.skills.starts import TASKS, StartSampler
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    tasks: tuple[str, ...]
+    walkers: int  # per task
+    transitions: int
+    held_out: int
+    fit: OfflineConfig
+    chunks: int
+    dim: int = 13  # the paper's embedding size for the maze (1x; the ablation uses 2x, 5x)
+
+
+PRESETS = {
+    "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 16, 512, 128,
+                    OfflineConfig(batch=32, updates_per_chunk=20), 2),
+    "cpu": Preset("cpu", TASKS, 64, 100_000, 4096, OfflineConfig(batch=128, updates_per_chunk=250), 24),
+    "full": Preset("full", TASKS, 256, 100_000, 4096, OfflineConfig(batch=256, updates_per_chunk=500), 40),
+}
+
+
+def default_out(method: str, preset: str, dim: int = 13) -> pathlib.Path:
+    return pathlib.Path("runs/repr") / (method if dim == 13 else f"{method}_{dim}") / preset
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--method", choices=B.METHODS, required=True)
+    ap.add_argument("--preset", choices=tuple(PRESETS), default=None, help="smoke (CI), cpu (CPU default), full")
+    ap.add_argument("--dim", type=int, default=None, help="embedding size (default 13, the paper's 1x)")
+    ap.add_argument("--out", default=None, help="folder of the encoder (default runs/repr/<method>/<preset>)")
+    ap.add_argument("--results", default=None, help="where metrics go (default results/repr/<method>; smoke: <out>)")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    if a.dim is not None:
+        if a.dim < 1:
+            raise SystemExit(f"--dim must be >= 1, got {a.dim}")
+        p = dataclasses.replace(p, dim=a.dim)
+    out = pathlib.Path(a.out) if a.out else default_out(a.method, p.name, p.dim)
+    suffix = "" if p.dim == 13 else f"_{p.dim}"
+    results = pathlib.Path(a.results) if a.results else (
+        out / "results" if p.name == "smoke" else ROOT / "results" / "repr" / f"{a.method}{suffix}")
+    command = " ".join(["python -m experiments.train_repr", *(argv if argv is not None else sys.argv[1:])])
+    meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
+            "command": command, "method": a.method, "dim": p.dim}
+    print(f"train_repr {a.method} preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} on {meta['backend']}",
+          file=sys.stderr)
+    t0 = time.perf_counter()
+    key = jax.random.PRNGKey(a.seed)
+    sampler = StartSampler(p.tasks, p.walkers, p.walkers * len(p.tasks))
+    data = collect(sampler, jax.random.fold_in(key, 0), p.transitions)
+    held = collect(sampler, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed), p.held_out)
+    t_data = time.perf_counter() - t0
+    print(f"{len(data['obs'].image)} transitions ({t_data:.0f} s)", file=sys.stderr)
+    obj = B.make(a.method, p.dim)
+    fit = OfflineFit(p.fit, obj)
+    run = Run(out / "fit", {"preset": p.name, "method": a.method, "dim": p.dim, "tasks": p.tasks,
+                            "transitions": p.transitions, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
+                            "seed": a.seed})
+    data_dev = jax.device_put(data)
+    chunk = jax.jit(fit.chunk)
+    rec = lambda m: {k: float(v) for k, v in m.items() if k not in ("nan_step", "updates")}
+    fs, hist = run_chunks(run, lambda: fit.init(jax.random.fold_in(key, 1)), lambda s: chunk(s, data_dev),
+                          p.chunks, f"{a.method} ({p.name})", rec)
+    run.close()
+    loss = jax.jit(lambda params, b: obj.loss(params, b, jax.random.PRNGKey(0)))
+    n = len(held["obs"].image)
+    bs = min(p.fit.batch, n)
+    parts = [jax.device_get(loss(fs.params, jax.tree.map(lambda x: x[i:i + bs], held)))
+             for i in range(0, n - bs + 1, bs)]
+    held_out = {"loss": float(np.mean([x[0] for x in parts])),
+                **{k: float(np.mean([x[1][k] for x in parts])) for k in parts[0][1]}, "n": n}
+    B.save_encoder(out, a.method, obj.embed, fs.params["encoder"])
+    meta.update(wall_s=time.perf_counter() - t0, data_s=t_data, fit_s=sum(h["seconds"] for h in hist),
+                transitions=len(data["obs"].image), memory_mb=sum(x.nbytes for x in jax.tree.leaves(data)) / 2 ** 20)
+    write_json(results / "metrics.json", {**meta, "held_out": held_out, "curve": hist})
+    print(f"held out: {held_out}; wrote {out}/encoder and {results}/metrics.json", file=sys.stderr)
+    return held_out
+
+
+if __name__ == "__main__":
+    main()
