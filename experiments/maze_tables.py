@@ -40,7 +40,8 @@ def _earlier(meta, rows) -> str:
         f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`" for t, r in old.items()) + ".\n"
 
 
-REPR_ROWS = {"vfs": "VFS", "ae": "AE", "cpc": "CPC"}  # train_maze --repr -> the paper's row
+REPR_ROWS = {"vfs": "VFS", "ae": "AE", "cpc": "CPC", "raw": "Raw Observations", "vae": "VAE (online)",
+             "curl": "CURL (online)"}  # train_maze --repr -> the paper's row (Table 2 calls Raw "Raw")
 
 
 def paper_row(meta) -> str:
@@ -72,7 +73,9 @@ def table1_md(meta, rows, paper, cols) -> str:
               if vfs_label(meta) == "oracle VFS" else
               f"This row: {vfs_label(meta)}; the encoder (`{meta.get('repr_dir')}`) was trained offline by "
               "`experiments.train_repr` without the skills' values, under the same DDQN and skills as the VFS rows."
-              if row != "VFS" else
+              if meta.get("repr_dir") else
+              f"This row: {vfs_label(meta)}; the encoder is trained with the DDQN (`vfs_jax.repr.online`), under the "
+              "same DDQN and skills as the VFS rows." if row != "VFS" else
               f"This row: {vfs_label(meta)} (learned: from `{meta.get('skills')}`, trained by "
               "`experiments.train_skills`; oracle: exact values / BFS policies).") + "\n\n",
            f"| task | paper {row} | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
@@ -104,7 +107,8 @@ def table2_md(meta, rows, transfer, paper) -> str:
     cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
     for t, r in rows.items():
         c = cols.get(t)
-        pv = f"{p2['rows'][paper_row(meta)][p2['columns'].index(c)]:.2f}" if c else ""
+        prow = p2["rows"].get(paper_row(meta)) or p2["rows"]["Raw"]
+        pv = f"{prow[p2['columns'].index(c)]:.2f}" if c else ""
         ph = f"{p2['rows']['HRL-Target'][p2['columns'].index(c)]:.2f}" if c else ""
         tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
         out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "

@@ -46,7 +46,8 @@ PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6":
              "KeyCorridorGoal-S6R3": "KC7"}
 CRITICS = ("learned", "oracle")
 POLICIES = ("learned", "oracle")
-REPRS = ("vfs", "ae", "cpc")  # Z(s), or a baseline encoder (`experiments.train_repr`)
+OFFLINE, ONLINE = ("ae", "cpc"), ("raw", "vae", "curl")  # baselines trained before the DDQN / with it
+REPRS = ("vfs",) + OFFLINE + ONLINE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,10 +162,10 @@ def combo(critics: str, policies: str, rep: str = "vfs") -> str:
 
 @functools.lru_cache(maxsize=None)
 def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = "",
-              mesh=None, repr_dir: str = ""):
+              mesh=None, repr_dir: str = "", online: str = ""):
     """The trainer of a task and its jitted, vmapped init / chunk (built once per process). With a mesh whose
     env axis has several devices, each run's env groups are split over it and its runs over the run axis.
-    `repr_dir`: a baseline encoder (`train_repr --out`) in place of Z(s)."""
+    `repr_dir`: a baseline encoder (`train_repr --out`) in place of Z(s); `online`: one trained with the DDQN."""
     lib = default_library()
     embed, eparams, policy = OracleCritics(lib), (), OraclePolicy(lib)
     if "learned" in (critics, policies):
@@ -175,6 +176,10 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             policy = sk.policy
     if repr_dir:
         _, embed, eparams = _encoder(repr_dir)
+    if online:
+        from vfs_jax.repr.online import OnlineEncoder
+
+        embed, eparams = OnlineEncoder(online), ()
     gate_lo = None
     if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
@@ -188,14 +193,15 @@ class TaskRun:
     """One task's vmapped training (all configs x seeds) and its evaluations."""
 
     def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None,
-                 critics: str = "oracle", policies: str = "oracle", skills_dir: str = "", repr_dir: str = ""):
+                 critics: str = "oracle", policies: str = "oracle", skills_dir: str = "", repr_dir: str = "",
+                 online: str = ""):
         preset = preset.for_task(task)
         self.p, self.task = preset, task
         self.env = M.make(task)
         n_dev = len(jax.local_devices()) if devices is None else devices
         self.mesh = shard.mesh(n_dev, envs=shard.env_devices(n_dev, preset.ddqn.env_shards))
         self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir,
-                                                                     self.mesh, repr_dir)
+                                                                     self.mesh, repr_dir, online)
         hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
         self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
         self.hp = shard.put(shard.pad(hp, self.n_real, self.mesh), self.mesh)
@@ -209,6 +215,8 @@ class TaskRun:
             config["skills"] = skills_fingerprint(skills_dir)
         if repr_dir:
             config["encoder"] = encoder_fingerprint(repr_dir)
+        if online:
+            config["online"] = online
         self.run = Run(out / task, config)
 
     def _eval_fn(self, env):
@@ -292,7 +300,8 @@ def main(argv=None):
                     help="train_skills folder of the learned critics / policies (default runs/skills/<preset>; "
                          "trained there when missing)")
     ap.add_argument("--repr", choices=REPRS, default="vfs",
-                    help="what the DDQN reads: Z(s) (vfs), or a baseline encoder trained offline (ae, cpc)")
+                    help="what the DDQN reads: Z(s) (vfs), a baseline encoder trained offline (ae, cpc), or one "
+                         "trained with the DDQN (raw, vae, curl)")
     ap.add_argument("--repr-dir", default=None,
                     help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
                          "missing)")
@@ -327,7 +336,7 @@ def main(argv=None):
         results = pathlib.Path(a.out) / "results"
     results = pathlib.Path(a.results) if a.results else results / sub
     skills_dir, repr_dir = "", ""
-    if a.repr != "vfs":
+    if a.repr in OFFLINE:
         from experiments import train_repr
 
         repr_dir = str(pathlib.Path(a.repr_dir) if a.repr_dir else train_repr.default_out(a.repr, preset.name))
@@ -359,7 +368,7 @@ def main(argv=None):
     trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
-                     skills_dir=skills_dir, repr_dir=repr_dir).train()
+                     skills_dir=skills_dir, repr_dir=repr_dir, online=a.repr if a.repr in ONLINE else "").train()
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}

@@ -27,3 +27,14 @@ def test_a_baseline_encoder_trains_and_runs_under_the_ddqn(tmp_path):
 def test_a_baseline_refuses_the_critics_options():
     with pytest.raises(SystemExit, match="--critic-gate"):
         T.main(["--preset", "smoke", "--repr", "ae", "--critic-gate"])
+
+
+def test_an_online_baseline_trains_with_the_ddqn(tmp_path):
+    T.main(["--preset", "smoke", "--repr", "curl", "--out", str(tmp_path)])
+    res = tmp_path / "results" / "curl"
+    t1 = json.loads((res / "table1.json").read_text())
+    assert t1["repr"] == "curl" and t1["repr_dir"] is None
+    md = (res / "table1.md").read_text()
+    assert "paper CURL (online)" in md and "trained with the DDQN" in md
+    t2 = (res / "table2.md").read_text()
+    assert "paper CURL (online)" in t2 and "MultiRoom-N2-S4" in t2

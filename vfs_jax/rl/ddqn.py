@@ -150,8 +150,9 @@ def n_step_batch(win: dict, disc: jax.Array) -> dict:
     before = jnp.cumprod(jnp.concatenate([jnp.ones_like(disc[:, :1]), disc[:, :-1]], axis=1), axis=1)
     last = alive.sum(1) - 1
     at = lambda x: jnp.take_along_axis(x, last.reshape((-1,) + (1,) * (x.ndim - 1)), axis=1)[:, 0]
-    return {"z": win["z"][:, 0], "a": win["a"][:, 0], "r": (alive * before * win["r"]).sum(1),
-            "z2": at(win["z2"]), "term": at(win["term"]), "disc": at(before * disc)}
+    return {"z": jax.tree.map(lambda x: x[:, 0], win["z"]), "a": win["a"][:, 0],
+            "r": (alive * before * win["r"]).sum(1), "z2": jax.tree.map(at, win["z2"]), "term": at(win["term"]),
+            "disc": at(before * disc)}
 
 
 def epsilon(cfg: DDQNConfig, hp: HParams, it):
@@ -186,6 +187,9 @@ class Trainer:
     autoreset: AutoReset = field(init=False)
 
     def __post_init__(self):
+        if self.online and (self.cfg.critic_gate or self.cfg.action_mask):
+            raise ValueError("Trainer: DDQNConfig.critic_gate and action_mask read Z(s); an online encoder "
+                             f"({type(self.embed).__name__}) has no skill values")
         if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
@@ -217,8 +221,31 @@ class Trainer:
                                                       centered=True)
         return optax.chain(optax.clip_by_global_norm(c.max_grad_norm), rms)
 
+    @property
+    def online(self) -> bool:
+        """The embedding is trained with the Q-network (Raw, VAE, CURL): its params are `params["repr"]`,
+        the replay holds observations, and its `aux_loss` joins the TD loss."""
+        return bool(getattr(self.embed, "online", False))
+
     def _z(self, states):
         return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
+
+    def _x(self, states):
+        """What the replay holds of a state: Z(s) for a frozen embedding, the uint8 observation for an online one."""
+        return skill_obs(states) if self.online else self._z(states)
+
+    def q_values(self, params, x):
+        """Q(x, .) for replay inputs `x` (`_x`)."""
+        if self.online:
+            return self.qnet.apply(params["q"], self.embed(params["repr"], x).astype(jnp.float32))
+        return self.qnet.apply(params, x)
+
+    def act(self, params, states):
+        """(Q [n, k], Z [n, k] or None for an online embedding): what the high level reads of a batch."""
+        if self.online:
+            return self.q_values(params, skill_obs(states)), None
+        z = self._z(states)
+        return self.qnet.apply(params, z), z
 
     def execute_batch(self, states, skills, z=None):
         """One skill per env of the batch (`vfs_jax.skills.execute`, vmapped). With `critic_gate`, a skill
@@ -237,9 +264,12 @@ class Trainer:
     def init(self, key, hp: HParams) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)
         params = self.qnet.init(k_net, jnp.zeros((1, self.embed.dim)))
-        example = {"z": jnp.zeros(self.embed.dim), "a": jnp.int32(0), "r": jnp.float32(0),
-                   "z2": jnp.zeros(self.embed.dim), "term": jnp.bool_(False), "trunc": jnp.bool_(False),
-                   "k": jnp.int32(0)}
+        x = jnp.zeros(self.embed.dim)
+        if self.online:
+            params = {"q": params, "repr": self.embed.init(jax.random.fold_in(k_net, 1))}
+            x = skill_obs(self.env.reset(k_env))  # an example of the observation the replay holds
+        example = {"z": x, "a": jnp.int32(0), "r": jnp.float32(0), "z2": x, "term": jnp.bool_(False),
+                   "trunc": jnp.bool_(False), "k": jnp.int32(0)}
         n_env, n_buf = self._per_shard(self.cfg.n_envs), self._per_shard(self.cfg.buffer_size)
         keys = self._shard_keys(k_env)
         envs = shard.constrain(jax.vmap(lambda k: self.autoreset.reset(k, n_env))(keys), self.mesh)
@@ -250,31 +280,36 @@ class Trainer:
     def _discount(self, k, gamma):
         return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
 
-    def loss(self, params, target, batch, gamma):
-        """Squared (or Huber) TD error of Q(z, a) against the Double-DQN target. `batch` holds one-step
-        transitions, or with `n_step` > 1 windows [B, n] of one env's consecutive transitions (`n_step_batch`)."""
+    def loss(self, params, target, batch, gamma, key=None):
+        """Squared (or Huber) TD error of Q(z, a) against the Double-DQN target, plus an online embedding's
+        weighted `aux_loss`. `batch` holds one-step transitions, or with `n_step` > 1 windows [B, n] of one
+        env's consecutive transitions (`n_step_batch`)."""
         c = self.cfg
         if c.n_step > 1:
             batch = n_step_batch(batch, self._discount(batch["k"], gamma))
             disc = batch["disc"]
         else:
             disc = self._discount(batch["k"], gamma)
-        q = self.qnet.apply(params, batch["z"])
+        q = self.q_values(params, batch["z"])
         q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
         mask = batch["z2"] > 0 if c.action_mask else None
-        y = ddqn_targets(self.qnet.apply(params, batch["z2"]), self.qnet.apply(target, batch["z2"]), batch["r"],
+        y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_values(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
         err = q_sa - jax.lax.stop_gradient(y)
         per = 0.5 * err ** 2 if c.loss == "mse" else optax.huber_loss(err)
-        return per.mean(), q_sa.mean()
+        loss = per.mean()
+        if self.online:
+            loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
+        return loss, q_sa.mean()
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
         n, stride = self._per_shard(c.batch_size), self._per_shard(c.n_envs)
         draw = ((lambda b, k: replay.sample_windows(b, k, n, c.n_step, stride)) if c.n_step > 1
                 else (lambda b, k: replay.sample(b, k, n)))
-        batch = self._flat(shard.constrain(jax.vmap(draw)(ts.buffer, self._shard_keys(key)), self.mesh))
-        (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma)
+        k_draw, k_aux = jax.random.split(key)
+        batch = self._flat(shard.constrain(jax.vmap(draw)(ts.buffer, self._shard_keys(k_draw)), self.mesh))
+        (loss, q), grads = jax.value_and_grad(self.loss, has_aux=True)(ts.params, ts.target, batch, hp.gamma, k_aux)
         finite = guard.finite(loss, grads)
         upd, opt_state = self._tx(hp.lr).update(grads, ts.opt_state, ts.params)
         params = optax.apply_updates(ts.params, upd)
@@ -292,11 +327,12 @@ class Trainer:
         c = self.cfg
         key, k_eps, k_rand, k_upd = jax.random.split(ts.key, 4)
         states = shard.constrain(self._flat(ts.envs.env_state), self.mesh)
-        z = self._z(states)
-        a = eps_greedy(k_eps, k_rand, self.qnet.apply(ts.params, z), z, epsilon(c, hp, ts.iters), c)
+        x = self._x(states)
+        q = self.q_values(ts.params, x)
+        z = None if self.online else x
+        a = eps_greedy(k_eps, k_rand, q, z, epsilon(c, hp, ts.iters), c)
         res = self.execute_batch(states, a, z)
-        z2 = self._z(res.state)
-        new = self._groups({"z": z, "a": a, "r": res.reward, "z2": z2, "term": res.terminated,
+        new = self._groups({"z": x, "a": a, "r": res.reward, "z2": self._x(res.state), "term": res.terminated,
                             "trunc": res.truncated, "k": res.steps})
         buf = shard.constrain(jax.vmap(replay.add)(ts.buffer, new), self.mesh)
         envs = shard.constrain(jax.vmap(self.autoreset.restart)(ts.envs, self._groups(res.state),

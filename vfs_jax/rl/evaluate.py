@@ -26,8 +26,8 @@ def episodes(tr: Trainer, params, layouts, key, eps, cap=None):
     def body(c):
         states, done, success, steps, skills, key, t = c
         key, k1, k2 = jax.random.split(key, 3)
-        z = tr._z(states)
-        res = tr.execute_batch(states, eps_greedy(k1, k2, tr.qnet.apply(params, z), z, eps, tr.cfg), z)
+        q, z = tr.act(params, states)
+        res = tr.execute_batch(states, eps_greedy(k1, k2, q, z, eps, tr.cfg), z)
         live = ~done
         states = jax.tree.map(lambda new, old: jnp.where(live.reshape((n,) + (1,) * (new.ndim - 1)), new, old),
                               res.state, states)
