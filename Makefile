@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test test-slow lint train-skills train-maze collect-manip train-manip-critics train-manip bench-maze bench-skills bench-manip bench-manip-skills manip-skills manip-gif clean
+.PHONY: setup test test-slow lint train-skills train-maze train-baselines collect-manip train-manip-critics train-manip bench-maze bench-skills bench-manip bench-manip-skills manip-skills manip-gif clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -34,7 +34,12 @@ train-skills: $(STAMP)
 
 # VFS + DDQN on the maze tasks: the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
 train-maze: $(STAMP)
-	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),)
+	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),) $(if $(REPR),--repr $(REPR),)
+
+# Representation baselines (issue 17): the same DDQN and skills over AE, CPC (offline encoders, trained
+# first by experiments.train_repr) and Raw, VAE, CURL (trained with the DDQN); tables under results/maze/<repr>
+train-baselines: $(STAMP)
+	for r in ae cpc raw vae curl; do $(BIN)/python -m experiments.train_maze --repr $$r $(if $(PRESET),--preset $(PRESET),) || exit 1; done
 
 # Table-top skill-transition shards (C MuJoCo on a CPU host, MJX on a GPU) and the critics from the camera
 collect-manip: $(STAMP)
