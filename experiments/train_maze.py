@@ -44,6 +44,10 @@ TABLE1 = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S
 PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6": "MR6", "MultiRoom-N10-S4": "MR10",
              "KeyCorridor-S3R3": "KC3", "KeyCorridor-S6R3": "KC7", "KeyCorridorGoal-S3R3": "KC3",
              "KeyCorridorGoal-S6R3": "KC7"}
+# The baselines' `cpu` preset (issue 17): one seed x the sweep on six tasks, the goal-square KeyCorridors
+# (KeyCorridorGoal-S6R3 is Table 2's source), so five baselines fit the CPU's hours.
+BASELINE_TASKS = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S3R3",
+                  "KeyCorridorGoal-S6R3")
 CRITICS = ("learned", "oracle")
 POLICIES = ("learned", "oracle")
 OFFLINE, ONLINE = ("ae", "cpc"), ("raw", "vae", "curl")  # baselines trained before the DDQN / with it
@@ -283,12 +287,6 @@ class TaskRun:
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
 
 
-def _md_table(title, cols, rows, paper_rows):
-    head = f"### {title}\n\n| row | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols) + "\n"
-    body = "".join(f"| {name} | " + " | ".join(vals) + " |\n" for name, vals in paper_rows + rows)
-    return head + body
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", choices=tuple(PRESETS), default=None,
@@ -316,6 +314,8 @@ def main(argv=None):
                          "(default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    if a.repr != "vfs" and preset.name == "cpu":
+        preset = dataclasses.replace(preset, tasks=BASELINE_TASKS, seeds=1)
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
     bad = [t for t in tasks if t not in TABLE1]
     if bad:
