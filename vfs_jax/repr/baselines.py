@@ -60,16 +60,22 @@ def info_nce(anchors, positives, w) -> tuple[jax.Array, jax.Array]:
 
 
 @dataclass(frozen=True)
-class AE:
-    """An autoencoder: encoder to `dim`, `GridDecoder` back to the cells."""
+class _Objective:
+    """What every offline objective has: its size and the `Encoder` it trains."""
 
     dim: int = 13
     size: int = SIZE
     embed: Encoder = field(init=False)
-    name = "ae"
 
     def __post_init__(self):
         object.__setattr__(self, "embed", Encoder(self.dim, self.size))
+
+
+@dataclass(frozen=True)
+class AE(_Objective):
+    """An autoencoder: encoder to `dim`, `GridDecoder` back to the cells."""
+
+    name = "ae"
 
     @property
     def decoder(self) -> GridDecoder:
@@ -86,16 +92,10 @@ class AE:
 
 
 @dataclass(frozen=True)
-class CPC:
+class CPC(_Objective):
     """Contrastive predictive coding over one step: InfoNCE between Z(o_t) and Z(o_t+1)."""
 
-    dim: int = 13
-    size: int = SIZE
-    embed: Encoder = field(init=False)
     name = "cpc"
-
-    def __post_init__(self):
-        object.__setattr__(self, "embed", Encoder(self.dim, self.size))
 
     def init(self, key):
         return {"encoder": self.embed.init(key), "w": jnp.eye(self.dim, dtype=jnp.float32)}

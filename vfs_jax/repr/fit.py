@@ -7,22 +7,18 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from vfs_jax import checks
 from vfs_jax.rl import guard, minibatch
 from vfs_jax.rl.minibatch import FitState
+from vfs_jax.rl.value_regression import FitConfig
 
 
 @dataclass(frozen=True)
-class OfflineConfig:
-    batch: int = 128
-    updates_per_chunk: int = 100
-    lr: float = 1e-3
-    max_grad_norm: float = 10.0
+class OfflineConfig(FitConfig):
+    """The minibatch fit's settings (`vfs_jax.rl.value_regression.FitConfig`, its checks) with this fit's
+    defaults; `aux_weight` is unused here."""
 
-    def __post_init__(self):
-        checks.positive_ints(self, "batch", "updates_per_chunk")
-        if self.lr <= 0 or self.max_grad_norm <= 0:
-            raise ValueError(f"OfflineConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
+    batch: int = 128
+    max_grad_norm: float = 10.0
 
 
 @dataclass(frozen=True)

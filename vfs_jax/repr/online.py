@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from vfs_jax.nets import pad_grid
 from vfs_jax.repr.baselines import info_nce, reconstruction_loss
-from vfs_jax.repr.encoders import SIZE, GridDecoder, GridEncoder, padded
+from vfs_jax.repr.encoders import SIZE, Encoder, GridDecoder, padded
 from vfs_jax.vfs import SkillObs
 
 KINDS = ("raw", "vae", "curl")
@@ -44,7 +44,7 @@ class OnlineEncoder:
     aux_weight: float = 1.0
     beta: float = 1e-3  # VAE: weight of the KL term against the per-cell reconstruction
     shift: int = 2  # CURL: the largest random shift, in cells
-    net: GridEncoder = field(init=False, repr=False, compare=False)
+    enc: Encoder = field(init=False, repr=False, compare=False)  # the body, with 2 x dim outputs for the VAE
     online = True
 
     def __post_init__(self):
@@ -52,32 +52,25 @@ class OnlineEncoder:
             raise ValueError(f"OnlineEncoder.kind must be one of {KINDS}, got {self.kind!r}")
         if self.dim < 1 or self.aux_weight < 0 or self.beta < 0 or self.shift < 0:
             raise ValueError(f"OnlineEncoder needs dim >= 1 and aux_weight, beta, shift >= 0, got {self}")
-        out = 2 * self.dim if self.kind == "vae" else self.dim
-        object.__setattr__(self, "net", GridEncoder(out))
+        object.__setattr__(self, "enc", Encoder(2 * self.dim if self.kind == "vae" else self.dim, self.size))
 
     def init(self, key):
         ke, kx = jax.random.split(key)
-        img = jnp.zeros((1, self.size, self.size, 3), jnp.uint8)
-        p = {"encoder": self.net.init(ke, img, jnp.zeros((1, 2), jnp.uint8))}
+        p = {"encoder": self.enc.init(ke)}
         if self.kind == "vae":
             p["decoder"] = GridDecoder(self.size).init(kx, jnp.zeros((1, self.dim)))
         if self.kind == "curl":
             p["w"] = jnp.eye(self.dim, dtype=jnp.float32)
         return p
 
-    def _out(self, params, obs: SkillObs):
-        o = padded(obs, self.size)
-        return self.net.apply(params["encoder"], o.image, o.carrying)
-
     def __call__(self, params, obs: SkillObs) -> jax.Array:
-        out = self._out(params, obs)
-        return out[..., : self.dim]  # the VAE's mean; the others' whole output
+        return self.enc(params["encoder"], obs)[..., : self.dim]  # the VAE's mean; the others' whole output
 
     def aux_loss(self, params, obs: SkillObs, key) -> jax.Array:
         if self.kind == "raw":
             return jnp.float32(0.0)
         if self.kind == "vae":
-            out = self._out(params, obs)
+            out = self.enc(params["encoder"], obs)
             mean, logvar = out[..., : self.dim], jnp.clip(out[..., self.dim:], -10.0, 10.0)
             z = mean + jnp.exp(0.5 * logvar) * jax.random.normal(key, mean.shape)
             cells, carry = GridDecoder(self.size).apply(params["decoder"], z)
