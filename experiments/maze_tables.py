@@ -24,7 +24,7 @@ def _header(meta):
             f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
             f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
             f"{meta.get('wall_s', 0) / 60:.1f} min; "
-            + (f"representation `{meta['repr']}`" if meta.get("repr", "vfs") != "vfs"
+            + (f"representation `{meta['repr']}` ({meta.get('repr_dim', 13)}-d)" if meta.get("repr", "vfs") != "vfs"
                else f"critics `{meta['critics']}`")
             + f", policies `{meta['policies']}`."
             f"{PARTIAL if meta.get('partial') else ''}"
@@ -40,23 +40,33 @@ def _earlier(meta, rows) -> str:
         f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`" for t, r in old.items()) + ".\n"
 
 
-REPR_ROWS = {"vfs": "VFS", "ae": "AE", "cpc": "CPC", "raw": "Raw Observations", "vae": "VAE (online)",
-             "curl": "CURL (online)"}  # train_maze --repr -> the paper's row (Table 2 calls Raw "Raw")
+def _repr(meta):
+    from experiments.maze_reprs import DIM, Repr
+
+    return Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM))
 
 
 def paper_row(meta) -> str:
-    """The paper's row to show beside ours: VFS, or the baseline's."""
-    return REPR_ROWS[meta.get("repr", "vfs")]
+    """The paper's row to show beside ours: VFS, a baseline's, a VFS + X combination or a size ablation's."""
+    return _repr(meta).paper_row()
+
+
+def paper_value(paper, key: str, row: str, col: str):
+    """The paper's number in table `key` (a key of paper_tables.json) at (row, col), or None where it has none."""
+    t = paper[key]
+    return t["rows"][row][t["columns"].index(col)] if row in t["rows"] and col in t["columns"] else None
 
 
 def vfs_label(meta) -> str:
     """What Z(s) and the skills were: the oracle VFS, which parts were learned, or a baseline encoder."""
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
-    if meta.get("repr", "vfs") != "vfs":
+    rep = _repr(meta)
+    vfs = "oracle VFS" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
+    if rep.with_z and rep.name != "vfs":
+        return f"{paper_row(meta)} embedding ({vfs})"
+    if rep.name != "vfs":
         return f"{paper_row(meta)} embedding, {p} policies"
-    if (c, p) == ("oracle", "oracle"):
-        return "oracle VFS"
-    return f"{c} critics, {p} policies"
+    return vfs
 
 
 def table1_md(meta, rows, paper, cols) -> str:
@@ -64,7 +74,6 @@ def table1_md(meta, rows, paper, cols) -> str:
     for path in CEILINGS:
         if path.exists():
             ceiling.update({r["task"]: r for r in json.loads(path.read_text()).get("rows", [])})
-    p1, pspl = paper["table1_success"], paper["appendix_spl_and_combinations"]
     row = paper_row(meta)
     out = [f"# Table 1: success rate (and SPL) of {row} + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
@@ -75,7 +84,7 @@ def table1_md(meta, rows, paper, cols) -> str:
               "`experiments.train_repr` without the skills' values, under the same DDQN and skills as the VFS rows."
               if meta.get("repr_dir") else
               f"This row: {vfs_label(meta)}; the encoder is trained with the DDQN (`vfs_jax.repr.online`), under the "
-              "same DDQN and skills as the VFS rows." if row != "VFS" else
+              "same DDQN and skills as the VFS rows." if not _repr(meta).with_z else
               f"This row: {vfs_label(meta)} (learned: from `{meta.get('skills')}`, trained by "
               "`experiments.train_skills`; oracle: exact values / BFS policies).") + "\n\n",
            f"| task | paper {row} | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
@@ -83,17 +92,22 @@ def table1_md(meta, rows, paper, cols) -> str:
            "scripted ceiling | n |\n|---|---|---|---|---|---|---|---|---|\n"]
     for task, r in rows.items():
         col = cols[task]
-        ps = p1["rows"][row][p1["columns"].index(col)]
-        spl_p = pspl["rows"][row][pspl["columns"].index(col)] if col in pspl["columns"] else None
+        ps = paper_value(paper, "table1_success", row, col)
+        if ps is None:  # the size ablation's rows are in the appendix table
+            ps = paper_value(paper, "appendix_embedding_size_success", row, col)
+        spl_p = paper_value(paper, "appendix_spl_and_combinations", row, col)
         e, g = r["eps_0.05"], r["eps_0.0"]
         ceil = ceiling.get(task, {}).get("success")
-        out.append(f"| {task} | {ps:.2f} | {_fmt(e)} | {_fmt(g)} | {e['spl']:.2f} | "
+        out.append(f"| {task} | {'' if ps is None else f'{ps:.2f}'} | {_fmt(e)} | {_fmt(g)} | {e['spl']:.2f} | "
                    f"{'' if spl_p is None else f'{spl_p:.2f}'} | {e['mean_skills']:.1f} | "
                    f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |\n")
     out.append("\nKeyCorridor-* ends on picking up the ball (MiniGrid's task), KeyCorridorGoal-* on reaching the goal "
                "square that replaces it; the paper's KC columns are shown beside both.\n")
     out.append(_earlier(meta, rows))
     return "".join(out)
+
+
+T2_NAMES = {"Raw Observations": "Raw"}  # Table 2's name of a Table 1 row where they differ
 
 
 def table2_md(meta, rows, transfer, paper) -> str:
@@ -107,8 +121,9 @@ def table2_md(meta, rows, transfer, paper) -> str:
     cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
     for t, r in rows.items():
         c = cols.get(t)
-        prow = p2["rows"].get(paper_row(meta)) or p2["rows"]["Raw"]
-        pv = f"{prow[p2['columns'].index(c)]:.2f}" if c else ""
+        pval = paper_value(paper, "table2_zero_shot_from_KC7_success", T2_NAMES.get(paper_row(meta), paper_row(meta)),
+                           c) if c else None  # Table 2 has no VFS + X or size-ablation rows
+        pv = "" if pval is None else f"{pval:.2f}"
         ph = f"{p2['rows']['HRL-Target'][p2['columns'].index(c)]:.2f}" if c else ""
         tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
         out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "
@@ -173,7 +188,7 @@ def main(argv=None):
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
 
 
-MERGE_KEYS = ("preset", "repr", "critics", "policies", "critic_gate", "skills", "seeds")
+MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "skills", "seeds")
 
 
 def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
@@ -184,7 +199,7 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
     if not f.exists():
         return {}, {}, {}, {}
     old = json.loads(f.read_text())
-    default = {"repr": "vfs"}  # tables written before a key existed hold its default
+    default = {"repr": "vfs", "repr_dim": 13}  # tables written before a key existed hold its default
     if any(old.get(k, default.get(k)) != meta.get(k, default.get(k)) for k in MERGE_KEYS):
         return {}, {}, {}, {}
     keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}

@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 import envs.maze as M
+from experiments import maze_reprs as R
 from experiments import runinfo
 from experiments.maze_tables import earlier_rows, write_outputs
 from vfs_jax import shard
@@ -44,14 +45,8 @@ TABLE1 = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S
 PAPER_COL = {"MultiRoom-N2-S4": "MR2", "MultiRoom-N4-S5": "MR4", "MultiRoom-N6": "MR6", "MultiRoom-N10-S4": "MR10",
              "KeyCorridor-S3R3": "KC3", "KeyCorridor-S6R3": "KC7", "KeyCorridorGoal-S3R3": "KC3",
              "KeyCorridorGoal-S6R3": "KC7"}
-# The baselines' `cpu` preset (issue 17): one seed x the sweep on six tasks, the goal-square KeyCorridors
-# (KeyCorridorGoal-S6R3 is Table 2's source), so five baselines fit the CPU's hours.
-BASELINE_TASKS = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S3R3",
-                  "KeyCorridorGoal-S6R3")
 CRITICS = ("learned", "oracle")
 POLICIES = ("learned", "oracle")
-OFFLINE, ONLINE = ("ae", "cpc"), ("raw", "vae", "curl")  # baselines trained before the DDQN / with it
-REPRS = ("vfs",) + OFFLINE + ONLINE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,32 +139,11 @@ def skills_fingerprint(skills_dir: str) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def _encoder(repr_dir: str):
-    from vfs_jax.repr.baselines import load_encoder
-
-    return load_encoder(repr_dir)
-
-
-def encoder_fingerprint(repr_dir: str) -> str:
-    return fingerprint(_encoder(repr_dir)[2])
-
-
-def combo(critics: str, policies: str, rep: str = "vfs") -> str:
-    """The sub-folder of a (critics, policies) choice: '' for the oracle VFS; a baseline's name (with
-    `_learned-policies`) for a baseline encoder."""
-    if rep != "vfs":
-        return rep + ("_learned-policies" if policies == "learned" else "")
-    if (critics, policies) == ("oracle", "oracle"):
-        return ""
-    return "learned" if (critics, policies) == ("learned", "learned") else f"critics-{critics}_policies-{policies}"
-
-
-@functools.lru_cache(maxsize=None)
 def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str = "oracle", skills_dir: str = "",
-              mesh=None, repr_dir: str = "", online: str = ""):
+              mesh=None, repr_dir: str = "", rep: R.Repr = R.VFS):
     """The trainer of a task and its jitted, vmapped init / chunk (built once per process). With a mesh whose
     env axis has several devices, each run's env groups are split over it and its runs over the run axis.
-    `repr_dir`: a baseline encoder (`train_repr --out`) in place of Z(s); `online`: one trained with the DDQN."""
+    `rep`: what the DDQN reads (`maze_reprs`); `repr_dir`: its offline encoder (`train_repr --out`)."""
     lib = default_library()
     embed, eparams, policy = OracleCritics(lib), (), OraclePolicy(lib)
     if "learned" in (critics, policies):
@@ -178,12 +152,7 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             embed, eparams = sk.embed()
         if policies == "learned":
             policy = sk.policy
-    if repr_dir:
-        _, embed, eparams = _encoder(repr_dir)
-    if online:
-        from vfs_jax.repr.online import OnlineEncoder
-
-        embed, eparams = OnlineEncoder(online), ()
+    embed, eparams = rep.build(embed, eparams, repr_dir)
     gate_lo = None
     if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
@@ -198,14 +167,14 @@ class TaskRun:
 
     def __init__(self, preset: Preset, task: str, out: pathlib.Path, base_seed: int, devices: int | None = None,
                  critics: str = "oracle", policies: str = "oracle", skills_dir: str = "", repr_dir: str = "",
-                 online: str = ""):
+                 rep: R.Repr = R.VFS):
         preset = preset.for_task(task)
         self.p, self.task = preset, task
         self.env = M.make(task)
         n_dev = len(jax.local_devices()) if devices is None else devices
         self.mesh = shard.mesh(n_dev, envs=shard.env_devices(n_dev, preset.ddqn.env_shards))
         self.trainer, self.init, self.chunk, self._evals = _compiled(task, preset.ddqn, critics, policies, skills_dir,
-                                                                     self.mesh, repr_dir, online)
+                                                                     self.mesh, repr_dir, rep)
         hp, cfg_of_run = _hp_grid(preset.sweep, preset.seeds)
         self.n_real = len(cfg_of_run)  # runs past n_real are padding for the device mesh, never reported
         self.hp = shard.put(shard.pad(hp, self.n_real, self.mesh), self.mesh)
@@ -218,9 +187,9 @@ class TaskRun:
         if "learned" in (critics, policies):
             config["skills"] = skills_fingerprint(skills_dir)
         if repr_dir:
-            config["encoder"] = encoder_fingerprint(repr_dir)
-        if online:
-            config["online"] = online
+            config["encoder"] = fingerprint(R.load_encoder(repr_dir)[2])
+        if rep.name != "vfs":
+            config.update(repr=rep.name, repr_dim=rep.dim)
         self.run = Run(out / task, config)
 
     def _eval_fn(self, env):
@@ -297,9 +266,11 @@ def main(argv=None):
     ap.add_argument("--skills", default=None,
                     help="train_skills folder of the learned critics / policies (default runs/skills/<preset>; "
                          "trained there when missing)")
-    ap.add_argument("--repr", choices=REPRS, default="vfs",
-                    help="what the DDQN reads: Z(s) (vfs), a baseline encoder trained offline (ae, cpc), or one "
-                         "trained with the DDQN (raw, vae, curl)")
+    ap.add_argument("--repr", choices=R.REPRS, default="vfs",
+                    help="what the DDQN reads: Z(s) (vfs), a baseline encoder trained offline (ae, cpc), one "
+                         "trained with the DDQN (raw, vae, curl), or Z(s) beside one (vfs+raw|ae|vae|cpc)")
+    ap.add_argument("--repr-dim", type=int, default=R.DIM,
+                    help="the baseline encoder's embedding size (13: the paper's 1x; 26, 65: the size ablation)")
     ap.add_argument("--repr-dir", default=None,
                     help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
                          "missing)")
@@ -314,8 +285,14 @@ def main(argv=None):
                          "(default: all)")
     a = ap.parse_args(argv)
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
-    if a.repr != "vfs" and preset.name == "cpu":
-        preset = dataclasses.replace(preset, tasks=BASELINE_TASKS, seeds=1)
+    try:
+        rep = R.Repr(a.repr, a.repr_dim)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    if rep.name != "vfs" and preset.name == "cpu":  # issue 17's cpu preset: one seed, the row's own tasks
+        preset = dataclasses.replace(preset, tasks=rep.default_tasks(preset.tasks, preset.name), seeds=1)
+    if rep.online and preset.name == "cpu":  # the encoder's CNN runs in every update: 1 update per step of 32
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, updates_per_iter=1, batch_size=64))
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
     bad = [t for t in tasks if t not in TABLE1]
     if bad:
@@ -326,24 +303,27 @@ def main(argv=None):
         preset = dataclasses.replace(preset, seeds=a.seeds)
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
-    if a.repr != "vfs" and (a.critics != "oracle" or a.critic_gate):
+    if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
-    sub = combo(a.critics, a.policies, a.repr)
+    if rep.online and a.critic_gate:
+        raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
+                         "for an encoder trained with the DDQN")
+    sub = rep.sub(a.critics, a.policies)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
         results = pathlib.Path(a.out) / "results"
     results = pathlib.Path(a.results) if a.results else results / sub
     skills_dir, repr_dir = "", ""
-    if a.repr in OFFLINE:
+    if rep.offline:
         from experiments import train_repr
 
-        repr_dir = str(pathlib.Path(a.repr_dir) if a.repr_dir else train_repr.default_out(a.repr, preset.name))
+        repr_dir = rep.encoder_dir(preset.name, a.repr_dir)
         if not (pathlib.Path(repr_dir) / "encoder.json").exists():
-            print(f"no encoder in {repr_dir}: training it (train_repr --method {a.repr} --preset {preset.name})",
+            print(f"no encoder in {repr_dir}: training it (train_repr --method {rep.base} --preset {preset.name})",
                   file=sys.stderr)
-            train_repr.main(["--method", a.repr, "--preset", preset.name, "--out", repr_dir])
+            train_repr.main(["--method", rep.base, "--preset", preset.name, "--out", repr_dir, "--dim", str(rep.dim)])
     if "learned" in (a.critics, a.policies):
         skills_dir = str(pathlib.Path(a.skills or f"runs/skills/{preset.name}"))
         if not (pathlib.Path(skills_dir) / "skills").exists():
@@ -357,7 +337,8 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "skills": skills_dir or None, "repr": a.repr, "repr_dir": repr_dir or None,
+            "critic_gate": a.critic_gate, "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
+            "repr_dir": repr_dir or None,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
@@ -368,7 +349,7 @@ def main(argv=None):
     trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
-                     skills_dir=skills_dir, repr_dir=repr_dir, online=a.repr if a.repr in ONLINE else "").train()
+                     skills_dir=skills_dir, repr_dir=repr_dir, rep=rep).train()
         best = tr.best_config()
         trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}

@@ -4,9 +4,10 @@ from all maze tasks (the skills executed open loop), for the DDQN (`train_maze -
     python -m experiments.train_repr --method ae|cpc [--preset smoke|cpu|full] [--out DIR] [--results DIR]
 
 Collects the transitions (`vfs_jax.repr.dataset`, 10^5 in `cpu` / `full` as in the paper; a held-out set
-from another seed), trains with `vfs_jax.repr.fit` chunk by chunk (orbax checkpoints in `<out>/fit`,
-re-running resumes), then writes the encoder to `<out>/encoder` and metrics (training curve, held-out
-loss and accuracy) to `<results>/metrics.json`. `smoke` writes under --out only.
+from another seed; cached in `--data`, so AE and CPC train on the same ones), trains with `vfs_jax.repr.fit`
+chunk by chunk (orbax checkpoints in `<out>/fit`, re-running resumes), then writes the encoder to
+`<out>/encoder` and metrics (training curve, held-out loss and accuracy) to `<results>/metrics.json`.
+`smoke` writes under --out only.
 """
 
 import argparse
@@ -24,6 +25,7 @@ from vfs_jax.repr.dataset import collect
 from vfs_jax.repr.fit import OfflineConfig, OfflineFit
 from vfs_jax.run import Run, run_chunks, write_json
 from vfs_jax.skills.starts import TASKS, StartSampler
+from vfs_jax.vfs import SkillObs
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -43,13 +45,35 @@ class Preset:
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 16, 512, 128,
                     OfflineConfig(batch=32, updates_per_chunk=20), 2),
-    "cpu": Preset("cpu", TASKS, 64, 100_000, 4096, OfflineConfig(batch=128, updates_per_chunk=250), 24),
+    # 16 x 250 updates of 128 (~5 passes over the data): AE ~15 min, CPC ~10 min on the 2-core CPU (session 14)
+    "cpu": Preset("cpu", TASKS, 64, 100_000, 4096, OfflineConfig(batch=128, updates_per_chunk=250), 16),
     "full": Preset("full", TASKS, 256, 100_000, 4096, OfflineConfig(batch=256, updates_per_chunk=500), 40),
 }
 
 
 def default_out(method: str, preset: str, dim: int = 13) -> pathlib.Path:
     return pathlib.Path("runs/repr") / (method if dim == 13 else f"{method}_{dim}") / preset
+
+
+def transitions(p: Preset, seed: int, cache: pathlib.Path | None) -> tuple[dict, dict]:
+    """(training, held-out) transitions of the preset: loaded from `cache` (.npz) when it exists, else
+    collected (`vfs_jax.repr.dataset.collect`) and written there, so AE and CPC share one collection."""
+    if cache is not None and cache.exists():
+        with np.load(cache) as f:
+            d = {k: f[k] for k in f.files}
+        obs = lambda s: SkillObs(image=d[f"{s}_image"], carrying=d[f"{s}_carrying"])
+        return {"obs": obs("obs"), "next": obs("next")}, {"obs": obs("held_obs"), "next": obs("held_next")}
+    sampler = StartSampler(p.tasks, p.walkers, p.walkers * len(p.tasks))
+    data = collect(sampler, jax.random.fold_in(jax.random.PRNGKey(seed), 0), p.transitions)
+    held = collect(sampler, jax.random.fold_in(jax.random.PRNGKey(10_000), seed), p.held_out)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {f"{pre}{s}_{f}": getattr(d[s], f) for pre, d in (("", data), ("held_", held))
+                  for s in ("obs", "next") for f in ("image", "carrying")}
+        tmp = cache.with_suffix(".tmp.npz")
+        np.savez(tmp, **arrays)
+        tmp.replace(cache)  # never a half-written cache
+    return data, held
 
 
 def main(argv=None):
@@ -60,6 +84,9 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="folder of the encoder (default runs/repr/<method>/<preset>)")
     ap.add_argument("--results", default=None, help="where metrics go (default results/repr/<method>; smoke: <out>)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--data", default=None,
+                    help="transitions cache (.npz; default runs/repr/transitions_<preset>_seed<seed>.npz, shared by "
+                         "the methods; collected when missing; smoke: none)")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     if a.dim is not None:
@@ -77,9 +104,9 @@ def main(argv=None):
           file=sys.stderr)
     t0 = time.perf_counter()
     key = jax.random.PRNGKey(a.seed)
-    sampler = StartSampler(p.tasks, p.walkers, p.walkers * len(p.tasks))
-    data = collect(sampler, jax.random.fold_in(key, 0), p.transitions)
-    held = collect(sampler, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed), p.held_out)
+    cache = pathlib.Path(a.data) if a.data else (
+        None if p.name == "smoke" else pathlib.Path("runs/repr") / f"transitions_{p.name}_seed{a.seed}.npz")
+    data, held = transitions(p, a.seed, cache)
     t_data = time.perf_counter() - t0
     print(f"{len(data['obs'].image)} transitions ({t_data:.0f} s)", file=sys.stderr)
     obj = B.make(a.method, p.dim)

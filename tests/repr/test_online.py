@@ -47,6 +47,18 @@ def test_online_encoder_validates_its_fields():
         Trainer(DDQNConfig(critic_gate=True), M.make(TASK), enc, OraclePolicy(LIB), LIB, gate_lo=(0.0,) * 13)
 
 
+def _with_transitions(ts):
+    """The replay with a few transitions between the envs' start states (the loop's own writes are tested
+    with Z(s))."""
+    obs = skill_obs(jax.tree.map(lambda x: x[0], ts.envs.env_state))
+    n = obs.image.shape[0]
+    rows = {"z": obs, "a": jnp.arange(n, dtype=jnp.int32), "r": jnp.ones(n), "z2": jax.tree.map(lambda x: x[::-1], obs),
+            "term": jnp.zeros(n, bool), "trunc": jnp.zeros(n, bool), "k": jnp.ones(n, jnp.int32)}
+    buf = replay.add(replay.add(jax.tree.map(lambda x: x[0], ts.buffer), rows), rows)
+    ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], buf))
+    return ts
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_ddqn_update_trains_the_encoder_and_the_q_network(kind):
     tr = Trainer(CFG, M.make(TASK), OnlineEncoder(kind, dim=6, size=7), OraclePolicy(LIB), LIB)
@@ -54,13 +66,7 @@ def test_a_ddqn_update_trains_the_encoder_and_the_q_network(kind):
     ts = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
     chex.assert_shape(ts.buffer.data["z"].image, (1, 64, 7, 7, 3))  # one env group: uint8 observations
     assert ts.buffer.data["z"].image.dtype == jnp.uint8
-    # a few transitions between the envs' start states (the loop's own writes are tested with Z(s))
-    obs = skill_obs(jax.tree.map(lambda x: x[0], ts.envs.env_state))
-    n = obs.image.shape[0]
-    rows = {"z": obs, "a": jnp.arange(n, dtype=jnp.int32), "r": jnp.ones(n), "z2": jax.tree.map(lambda x: x[::-1], obs),
-            "term": jnp.zeros(n, bool), "trunc": jnp.zeros(n, bool), "k": jnp.ones(n, jnp.int32)}
-    buf = replay.add(replay.add(jax.tree.map(lambda x: x[0], ts.buffer), rows), rows)
-    ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], buf))
+    ts = _with_transitions(ts)
     new, loss, _ = jax.jit(lambda ts: tr._update(ts, hp, jax.random.PRNGKey(1)))(ts)
     assert int(new.nan_step) == -1 and int(new.updates) == 1 and np.isfinite(float(loss))
     moved = lambda a, b: any(not np.allclose(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b),
@@ -73,3 +79,22 @@ def test_a_ddqn_update_trains_the_encoder_and_the_q_network(kind):
     q, z = tr.act(new.params, jax.tree.map(lambda x: x[0], new.envs.env_state))
     chex.assert_shape(q, (4, len(LIB)))
     assert z is None
+
+
+def test_vfs_beside_an_online_encoder_trains_under_the_ddqn():
+    """VFS + VAE (the appendix's combination): Q reads [Z, X] (13 + 6), the update moves Q and the VAE."""
+    from vfs_jax.repr import OracleCritics
+    from vfs_jax.repr.encoders import Concat
+
+    tr = Trainer(CFG, M.make(TASK), Concat(OracleCritics(LIB), OnlineEncoder("vae", dim=6, size=7)),
+                 OraclePolicy(LIB), LIB)
+    assert tr.online
+    hp = hparams(lr=1e-3, gamma=0.9)
+    ts = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+    chex.assert_shape(ts.params["q"]["params"]["Dense_0"]["kernel"], (19, 16))
+    ts = _with_transitions(ts)
+    new, loss, _ = jax.jit(lambda ts: tr._update(ts, hp, jax.random.PRNGKey(1)))(ts)
+    assert int(new.nan_step) == -1 and np.isfinite(float(loss))
+    for part in ("encoder", "decoder"):
+        assert not all(np.allclose(a, b) for a, b in zip(jax.tree.leaves(new.params["repr"][part]),
+                                                          jax.tree.leaves(ts.params["repr"][part]), strict=True))

@@ -21,6 +21,9 @@ from vfs_jax.repr.base import zero_loss
 from vfs_jax.vfs import SkillObs
 
 SIZE = 25
+# Channels of every conv layer. 16, not 32: on the 2-core CPU an AE update (batch 128) costs 344 ms at 32 and a
+# CPC one 358 ms against 136 ms at 16 (session 14), and the cpu presets must fit their hours.
+FEATURES = 16
 N_STATES = 4  # the state channel: a door's open / closed / locked, or the agent's direction (0-3)
 
 
@@ -55,7 +58,7 @@ class GridEncoder(nn.Module):
     """f32[..., out] from a padded observation: cell embedding, 3 convolutions, 2 dense layers."""
 
     out: int = 13
-    features: int = 32
+    features: int = FEATURES
     hidden: int = 256
 
     @nn.compact
@@ -74,7 +77,7 @@ class GridDecoder(nn.Module):
     carried (type, colour) [..., N_TYPES + NUM_COLORS] from an embedding: the encoder's shape reversed."""
 
     size: int = SIZE
-    features: int = 32
+    features: int = FEATURES
     hidden: int = 256
 
     @nn.compact
@@ -96,7 +99,7 @@ class Encoder:
 
     dim: int = 13
     size: int = SIZE
-    features: int = 32
+    features: int = FEATURES
     hidden: int = 256
     net: GridEncoder = field(init=False, repr=False, compare=False)
 
@@ -118,21 +121,41 @@ class Encoder:
 
 @dataclass(frozen=True)
 class Concat:
-    """Z(s) beside another embedding (the appendix's VFS + X rows): [Z, X], params (z_params, x_params)."""
+    """Z(s) beside another embedding (the appendix's VFS + X rows): [Z, X].
+
+    With a frozen `x` the params are (z_params, x_params). With an online `x` (Raw, VAE, CURL: trained
+    with the DDQN) the params are x's alone, `z_params` stay fixed inside (no gradient reaches them), and
+    x's auxiliary loss is this embedding's."""
 
     z: object
     x: object
+    z_params: object = field(default=(), compare=False)  # Z's params when `x` is online
 
     @property
     def dim(self) -> int:
         return self.z.dim + self.x.dim
 
+    @property
+    def online(self) -> bool:
+        return bool(getattr(self.x, "online", False))
+
+    @property
+    def aux_weight(self) -> float:
+        return getattr(self.x, "aux_weight", 0.0)
+
     def init(self, key: jax.Array):
         kz, kx = jax.random.split(key)
+        if self.online:
+            return self.x.init(kx)
         return self.z.init(kz), self.x.init(kx)
 
-    def __call__(self, params, obs: SkillObs) -> jax.Array:
-        return jnp.concatenate([self.z(params[0], obs).astype(jnp.float32),
-                                self.x(params[1], obs).astype(jnp.float32)], axis=-1)
+    def _parts(self, params):
+        return (self.z_params, params) if self.online else params
 
-    aux_loss = staticmethod(zero_loss)
+    def __call__(self, params, obs: SkillObs) -> jax.Array:
+        zp, xp = self._parts(params)
+        z = jax.lax.stop_gradient(self.z(zp, obs).astype(jnp.float32))
+        return jnp.concatenate([z, self.x(xp, obs).astype(jnp.float32)], axis=-1)
+
+    def aux_loss(self, params, obs: SkillObs, key) -> jax.Array:
+        return self.x.aux_loss(self._parts(params)[1], obs, key) if self.online else zero_loss(params, obs, key)

@@ -1,0 +1,107 @@
+"""One page of every maze row we have beside the paper's (issue 17): Table 1 success, the appendix's SPL
+table (with the VFS + X combinations), Table 2 zero-shot and the embedding-size ablation.
+
+    python -m experiments.maze_summary [RESULTS]   # default results/maze -> RESULTS/summary.md
+
+Reads the `table1.json` / `table2.json` that `train_maze` wrote in RESULTS and its direct sub-folders
+(not `partial/`, nor deeper folders, where older runs are kept), one row per (representation, size,
+critics, policies); where two folders hold the same row and task, the first (RESULTS itself, then by
+name) is shown. The paper's KC3 / KC7 columns take our
+goal-square KeyCorridor where a row has it (the baselines train there), else MiniGrid's KeyCorridor.
+Each cell is ours with the paper's number in brackets; an empty cell was not run.
+"""
+
+import argparse
+import json
+import pathlib
+
+from experiments import runinfo
+from experiments.maze_reprs import DIM, Repr
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
+        "MR10": ("MultiRoom-N10-S4",), "KC3": ("KeyCorridorGoal-S3R3", "KeyCorridor-S3R3"),
+        "KC7": ("KeyCorridorGoal-S6R3", "KeyCorridor-S6R3")}
+TABLES = (("Table 1: success rate", "table1", "table1_success", "success"),
+          ("Appendix: SPL, with the VFS + X combinations", "table1", "appendix_spl_and_combinations", "spl"),
+          ("Table 2: zero-shot success, trained on KC7 (KeyCorridorGoal-S6R3)", "table2",
+           "table2_zero_shot_from_KC7_success", "success"),
+          ("Appendix: embedding size (success)", "table1", "appendix_embedding_size_success", "success"))
+T2_NAMES = {"Raw Observations": "Raw"}
+
+
+def _label(meta) -> tuple[str, str]:
+    """(our row's label, the paper's row name) of a results file's meta."""
+    rep = Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM))
+    c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
+    skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
+    if not rep.with_z:
+        skills = f"{p} policies"
+    return f"{rep.paper_row()} ({skills})", rep.paper_row()
+
+
+def collect(results: pathlib.Path) -> dict:
+    """{label: {"paper": name, "table1": {task: row}, "table2": {task: row}, "sources": [paths]}}."""
+    rows = {}
+    files = [results / "table1.json", *sorted(results.glob("*/table1.json"))]
+    for f in files:
+        if not f.exists() or f.parent.name == "partial":
+            continue
+        t1 = json.loads(f.read_text())
+        label, paper = _label(t1)
+        r = rows.setdefault(label, {"paper": paper, "table1": {}, "table2": {}, "sources": []})
+        r["sources"].append(str(f.parent.relative_to(ROOT) if f.is_relative_to(ROOT) else f.parent))
+        for t, v in t1.get("rows", {}).items():
+            r["table1"].setdefault(t, v)
+        t2 = f.parent / "table2.json"
+        if t2.exists():
+            for t, v in json.loads(t2.read_text()).get("rows", {}).items():
+                r["table2"].setdefault(t, v)
+    return rows
+
+
+def _cell(ours: dict, tasks, metric: str, paper) -> str:
+    hit = next((ours[t] for t in tasks if t in ours), None)
+    mine = "" if hit is None else f"{hit['eps_0.05'][metric]:.2f}"
+    ref = "" if paper is None else f"({paper:.2f})"
+    return f"{mine} {ref}".strip()
+
+
+def summary_md(rows: dict, paper_tables: dict) -> str:
+    out = ["# Maze: every row we have beside the paper's\n\n",
+           "Ours (evaluation epsilon 0.05) with the paper's number in brackets; an empty cell was not run. "
+           "Every row is a REDUCED run (cpu preset unless its table says otherwise); its table1.md under the "
+           "source folder gives the command, commit, seeds and intervals. Written by "
+           "`python -m experiments.maze_summary`.\n"]
+    for title, kind, key, metric in TABLES:
+        t = paper_tables[key]
+        cols = t["columns"]
+        body = []
+        for label, r in rows.items():
+            name = T2_NAMES.get(r["paper"], r["paper"]) if kind == "table2" else r["paper"]
+            if name not in t["rows"]:
+                continue
+            prow = t["rows"][name]
+            cells = [_cell(r[kind], COLS[c], metric, prow[i]) for i, c in enumerate(cols)]
+            if any(c and not c.startswith("(") for c in cells):
+                body.append(f"| {label} | " + " | ".join(cells) + " |\n")
+        out += [f"\n## {title}\n\n| row | " + " | ".join(cols) + " |\n" + "|---" * (len(cols) + 1) + "|\n", *body]
+        if not body:
+            out.append("| (no rows run yet) |" + " |" * len(cols) + "\n")
+    out.append("\n## Sources\n\n" + "".join(f"- {label}: {', '.join(f'`{s}`' for s in r['sources'])}\n"
+                                           for label, r in rows.items()))
+    return "".join(out)
+
+
+def main(argv=None) -> pathlib.Path:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("results", nargs="?", default=str(ROOT / "results" / "maze"))
+    a = ap.parse_args(argv)
+    res = pathlib.Path(a.results)
+    out = res / "summary.md"
+    out.write_text(summary_md(collect(res), runinfo.paper_tables()))
+    return out
+
+
+if __name__ == "__main__":
+    print(main())
