@@ -35,11 +35,17 @@ train-skills: $(STAMP)
 # VFS + DDQN on the maze tasks: the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
 train-maze: $(STAMP)
 	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),) $(if $(REPR),--repr $(REPR),)
+	$(if $(BASELINES),$(MAKE) train-baselines,)
 
 # Representation baselines (issue 17): the same DDQN and skills over AE, CPC (offline encoders, trained
-# first by experiments.train_repr) and Raw, VAE, CURL (trained with the DDQN); tables under results/maze/<repr>
+# first by experiments.train_repr) and Raw, VAE, CURL (trained with the DDQN), the appendix's VFS + X
+# combinations and its embedding-size ablation (2x, 5x); tables under results/maze/<repr>, all of them beside
+# the paper's in results/maze/summary.md. `make train-maze BASELINES=1` runs this too.
+BASELINE_REPRS := ae cpc raw vae curl vfs+raw vfs+ae vfs+vae vfs+cpc
 train-baselines: $(STAMP)
-	for r in ae cpc raw vae curl; do $(BIN)/python -m experiments.train_maze --repr $$r $(if $(PRESET),--preset $(PRESET),) || exit 1; done
+	for r in $(BASELINE_REPRS); do $(BIN)/python -m experiments.train_maze --repr $$r $(if $(PRESET),--preset $(PRESET),) || exit 1; done
+	for r in ae vae curl; do for d in 26 65; do $(BIN)/python -m experiments.train_maze --repr $$r --repr-dim $$d $(if $(PRESET),--preset $(PRESET),) || exit 1; done; done
+	$(BIN)/python -m experiments.maze_summary
 
 # Table-top skill-transition shards (C MuJoCo on a CPU host, MJX on a GPU) and the critics from the camera
 collect-manip: $(STAMP)

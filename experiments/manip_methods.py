@@ -8,6 +8,9 @@ against the goal's x, and which one-step model predicts it:
   distance of the object positions to the goal state's.
 - **Raw Image**: x = the camera image pooled to 16x16 (RGB in [0, 1], depth in metres); cost: pixel MSE
   to the goal image. It is given the true "A and B on the table" mask, which favours the baseline.
+- **VAE** / **CPC** (issue 17): x = a 100-d embedding of that pooled image (`vfs_jax.repr.image_baselines`,
+  trained offline on the training shards' images), the VFS model over it, cost ||x - x_g||^2; given the
+  true mask as Raw Image is.
 """
 
 from dataclasses import dataclass
@@ -24,7 +27,8 @@ from vfs_jax.mb.planners import squared_distance
 from vfs_jax.repr.image_critics import CameraObs
 
 VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
-METHODS = ("VFS", "Oracle State", "Raw Image")
+METHODS = ("VFS", "Oracle State", "Raw Image", "VAE", "CPC")
+ENCODED = {"VAE": "vae", "CPC": "cpc"}  # methods over an offline image encoder -> its objective
 _A, _B = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(mskills.N_SKILLS)))
 
 
@@ -60,9 +64,18 @@ class Method:
 
 
 def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), image_size: int = 16,
-         image_channels=(32, 64), image_hidden: int = 512) -> Method:
+         image_channels=(32, 64), image_hidden: int = 512, encoder=None) -> Method:
+    """The method by name. VFS needs the critics and their params; VAE / CPC `encoder` = (ImageBaseline,
+    its encoder params)."""
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}; allowed: {METHODS}")
+    if name in ENCODED:
+        if encoder is None:
+            raise ValueError(f"method {name} needs its trained image encoder (ImageBaseline, params)")
+        obj, ep = encoder
+        embed = jax.jit(lambda rgb, depth: obj.embed(ep, pool(rgb, depth, obj.size)))
+        return Method(name, VectorModel(obj.dim, mskills.N_SKILLS, hidden), squared_distance,
+                      lambda rgb, depth, state: embed(rgb, depth), lambda x, state: present_mask(state))
     if name == "VFS":
         if critics is None:
             raise ValueError("method VFS needs the critics and their params")

@@ -1,10 +1,11 @@
 """`make train-manip`: VFS-MB end to end on the table top (paper §6, App. A.2, Table 3).
 
     python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
-        [--methods VFS,Oracle State,Raw Image] [--planners random,cem,mppi] [--out DIR] [--results DIR]
+        [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--out DIR] [--results DIR]
 
 Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
-(or reuses them, `train_manip_critics`), trains one one-step model per method on the training shards
+(or reuses them, `train_manip_critics`) and the VAE / CPC image encoders (100-d, issue 17), trains one
+one-step model per method on the training shards
 (`vfs_jax.mb.model`, orbax checkpoints: rerun to resume), then evaluates MPC (`vfs_jax.mb.mpc`) on start
 scenes with semantic goals whose goal scenes the scripted solver reached (`envs.manip.solver`). Writes
 `<results>/table3.json` and `.md` (ours beside the paper's), a value-trace PNG and a t-SNE PNG of Z.
@@ -38,6 +39,8 @@ from vfs_jax.data import shards as S
 from vfs_jax.mb import mpc
 from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
 from vfs_jax.mb.planners import COSTS, PlannerConfig, make_plan
+from vfs_jax.repr.fit import OfflineConfig, OfflineFit
+from vfs_jax.repr.image_baselines import ImageBaseline
 from vfs_jax.rl.evaluate import wilson
 from vfs_jax.run import Run, run_chunks, write_json
 
@@ -56,6 +59,7 @@ class Preset:
     iterations: int = 4  # CEM / MPPI rounds
     image_channels: tuple[int, ...] = (32, 64)
     image_hidden: int = 512
+    image_size: int = 16  # the pooled image of Raw Image and of the VAE / CPC encoders
 
 
 PRESETS = {
@@ -83,17 +87,20 @@ def transitions(method, folder, shards) -> Transitions:
 
 
 def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int, critics_run=None):
-    """Train (or resume, or reload) the method's one-step model; `critics_run` (the VFS critics' config and
-    last history entry) binds a VFS model to the critics whose Z it learned."""
+    """Train (or resume, or reload) the method's one-step model; `critics_run` (the VFS critics' or the VAE /
+    CPC encoder's config and last history entry) binds the model to the representation it learned."""
     fit = ModelFit(p.model, method.model)
     train = transitions(method, data, range(n_train))
     test = transitions(method, data, range(n_train, n))
     config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
               "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train,
               "critics": critics_run if method.name == "VFS" else None}
+    if method.name in manip_methods.ENCODED:
+        config["encoder"] = critics_run
     folder = method.name.replace(" ", "_")
-    if config["critics"] is not None:  # new critics, new folder: the model is never resumed over another Z
-        tag = json.dumps(config["critics"], sort_keys=True, default=str).encode()
+    bind = config["critics"] if config["critics"] is not None else config.get("encoder")
+    if bind is not None:  # new critics / encoder, new folder: the model is never resumed over another x
+        tag = json.dumps(bind, sort_keys=True, default=str).encode()
         folder += "-" + hashlib.sha1(tag).hexdigest()[:8]
     run = Run(out / "models" / folder, config)
     init = jax.jit(fit.init)
@@ -103,6 +110,25 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
     run.close()
     return st.params, {"history": hist, "held_out": fit.evaluate(st.params, test),
                        "train_transitions": int(train.o.shape[0])}
+
+
+def train_encoder(p: Preset, name: str, task: str, data, out: pathlib.Path, n_train: int):
+    """The VAE / CPC image encoder (`vfs_jax.repr.image_baselines`, 100-d), trained offline on consecutive
+    pooled images of the training shards (orbax checkpoints: rerun to resume). ((objective, encoder params),
+    info: history and the run's config, which binds the model trained over this encoder)."""
+    obj = ImageBaseline(manip_methods.ENCODED[name], size=p.image_size, channels=p.image_channels)
+    pairs = transitions(manip_methods.make("Raw Image", image_size=obj.size), data, range(n_train))
+    cfg = OfflineConfig(batch=p.model.batch, updates_per_chunk=p.model.updates_per_chunk)
+    fit = OfflineFit(cfg, obj)
+    config = {"preset": p.name, "task": task, "method": name, "objective": repr(obj), "fit": dataclasses.asdict(cfg),
+              "chunks": p.chunks, "data": str(data), "train_shards": n_train}
+    run = Run(out / "encoders" / name, config)
+    chunk = functools.partial(jax.jit(fit.chunk), data={"obs": pairs.x, "next": pairs.x_next})
+    st, hist = run_chunks(run, lambda: jax.jit(fit.init)(jax.random.PRNGKey(3)), chunk, p.chunks,
+                          f"encoder {name} ({p.name})", lambda m: {k: float(v) for k, v in m.items()
+                                                                    if k not in ("nan_step", "updates")})
+    run.close()
+    return (obj, st.params["encoder"]), {"history": hist, "config": config}
 
 
 def eval_tasks(env, step, n: int, seed: int = 2026):
@@ -229,10 +255,14 @@ def main(argv=None):
         info = {"solver_reach": reach, "episodes": int(len(kinds)), "horizon": horizon, "budget": 2 * horizon,
                 "critics_held_out": crit["held_out"], "critics_bars_met": crit["bars_met"], "models": {}}
         for name in methods:
-            method = manip_methods.make(name, critics, cparams, p.hidden, image_channels=p.image_channels,
-                                        image_hidden=p.image_hidden)
-            params, minfo = train_model(p, method, task, data, out, n_train, n,
-                                        {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None})
+            encoder, bound = None, {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None}
+            if name in manip_methods.ENCODED:
+                encoder, einfo = train_encoder(p, name, task, data, out, n_train)
+                info.setdefault("encoders", {})[name] = einfo["history"]
+                bound = {"config": einfo["config"], "last": einfo["history"][-1]}
+            method = manip_methods.make(name, critics, cparams, p.hidden, p.image_size, p.image_channels,
+                                        p.image_hidden, encoder)
+            params, minfo = train_model(p, method, task, data, out, n_train, n, bound)
             info["models"][name] = minfo
             goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
             best = None

@@ -114,8 +114,20 @@ def _hp_grid(sweep, seeds):
     return hp, np.repeat(np.arange(len(sweep)), seeds)
 
 
+@functools.lru_cache(maxsize=None)
+def _reset_batch(task: str):
+    return jax.jit(M.make(task).reset_batch, static_argnums=1)
+
+
+@functools.lru_cache(maxsize=None)
+def _optimal(task: str):
+    env = M.make(task)
+    return jax.jit(lambda s: E.optimal(env, s))
+
+
 def _layouts(env, key, n):
-    return jax.jit(env.reset_batch, static_argnums=1)(key, n)
+    """`n` layouts of `env` (one compiled reset per task and size: a smoke run compiled it five times)."""
+    return _reset_batch(env.name)(key, n)
 
 
 @functools.lru_cache(maxsize=None)
@@ -252,7 +264,7 @@ class TaskRun:
         layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
         ev = self._eval(env, layouts, 5, eps)  # every run (one compiled shape); the chosen config's are kept
         runs = self.cfg_of_run == cfg_index
-        opt = np.broadcast_to(np.asarray(jax.jit(lambda s: E.optimal(env, s))(layouts)), ev["success"][runs].shape)
+        opt = np.broadcast_to(np.asarray(_optimal(on)(layouts)), ev["success"][runs].shape)
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
 
 

@@ -1,7 +1,9 @@
-"""`train_manip --preset smoke` end to end on O5: data, critics, three models, three planners, Table 3."""
+"""`train_manip --preset smoke` end to end on O5: data, critics, the VAE / CPC encoders, five models, three
+planners, Table 3."""
 
 import json
 
+import numpy as np
 import pytest
 
 from experiments import train_manip as T
@@ -22,13 +24,17 @@ def test_smoke_writes_table3_and_figures(smoke):
     table = json.loads((res / "table3.json").read_text())
     assert table["preset"] == "smoke" and table["reduced"]
     runs = {(r["method"], r["planner"]) for r in table["rows"]}
-    assert runs == {(m, k) for m in ("VFS", "Oracle State", "Raw Image") for k in ("random", "cem", "mppi")}
+    assert runs == {(m, k) for m in T.manip_methods.METHODS for k in ("random", "cem", "mppi")}
+    assert set(T.manip_methods.METHODS) == {"VFS", "Oracle State", "Raw Image", "VAE", "CPC"}
     for r in table["rows"]:
         assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
     info = table["tasks"]["Tabletop-O5"]
     assert info["episodes"] == 3 and info["budget"] == 2 * info["horizon"]
     for name, m in info["models"].items():
         assert m["history"][-1]["loss"] < m["history"][0]["loss"] * 1.5, name
+    assert set(info["encoders"]) == {"VAE", "CPC"}  # the 100-d image encoders, trained first
+    for name, h in info["encoders"].items():
+        assert len(h) == 2 and all(np.isfinite(e["loss"]) for e in h), name
     md = (res / "table3.md").read_text()
     assert "SMOKE" in md and "| VFS | random, cost final |" in md
     assert "1.00" in md  # the paper's VFS O5 number beside ours
@@ -50,8 +56,8 @@ def test_rerun_reuses_data_critics_and_models(smoke):
 
 def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
-        T.main(["--preset", "smoke", "--methods", "VAE"])
-    assert "allowed: VFS, Oracle State, Raw Image" in capsys.readouterr().err
+        T.main(["--preset", "smoke", "--methods", "PCA"])
+    assert "allowed: VFS, Oracle State, Raw Image, VAE, CPC" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--planners", "greedy"])
     assert "PlannerConfig.kind" in capsys.readouterr().err

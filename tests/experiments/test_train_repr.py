@@ -1,5 +1,8 @@
-"""`train_maze --repr cpc --preset smoke` end to end: the encoder trained by `train_repr` (smoke), then the
-same DDQN and skills over its embedding; the tables show the paper's CPC row beside ours."""
+"""Every maze baseline end to end at the smoke preset (issue 17): `train_maze --repr X --preset smoke`, the
+offline encoders (AE, CPC) trained first by `train_repr` (smoke), the online ones (Raw, VAE, CURL) with the
+DDQN, and one VFS + X combination (Z(s) beside the Raw encoder); the same DDQN and skills. The tables show
+the paper's row for that baseline beside ours, and the zero-shot rows run the 7x7-trained policy on a 25x25
+MultiRoom."""
 
 import json
 
@@ -7,34 +10,36 @@ import pytest
 
 from experiments import train_maze as T
 from experiments import train_repr as R
+from experiments.maze_reprs import BASELINES, PAPER_NAMES
 
 
-def test_a_baseline_encoder_trains_and_runs_under_the_ddqn(tmp_path):
+@pytest.mark.parametrize("rep", BASELINES + ("vfs+raw",))
+def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
-    T.main(["--preset", "smoke", "--repr", "cpc", "--repr-dir", str(enc), "--out", str(tmp_path / "maze")])
-    info = json.loads((enc / "encoder.json").read_text())
-    assert info["method"] == "cpc" and info["dim"] == 13 and info["size"] == 25
-    m = json.loads((enc / "results" / "metrics.json").read_text())
-    assert m["reduced"] and m["transitions"] == R.PRESETS["smoke"].transitions and len(m["curve"]) == 2
-    res = tmp_path / "maze" / "results" / "cpc"
+    args = ["--preset", "smoke", "--repr", rep, "--out", str(tmp_path / "maze")]
+    T.main(args + (["--repr-dir", str(enc)] if rep in ("ae", "cpc") else []))
+    res = tmp_path / "maze" / "results" / rep.replace("+", "_")
     t1 = json.loads((res / "table1.json").read_text())
-    assert t1["repr"] == "cpc" and T.PRESETS["smoke"].tasks[0] in t1["rows"]
+    assert t1["repr"] == rep and t1["repr_dim"] == 13 and T.PRESETS["smoke"].tasks[0] in t1["rows"]
     md = (res / "table1.md").read_text()
-    assert "paper CPC" in md and "CPC embedding" in md and "REDUCED" in md
-    assert "MultiRoom-N2-S4" in json.loads((res / "table2.json").read_text())["rows"]  # zero-shot over 25x25
+    assert f"paper {PAPER_NAMES[rep]}" in md and "REDUCED" in md
+    t2 = json.loads((res / "table2.json").read_text())
+    assert "MultiRoom-N2-S4" in t2["rows"]
+    if rep in ("ae", "cpc"):
+        info = json.loads((enc / "encoder.json").read_text())
+        assert info["method"] == rep and info["dim"] == 13 and info["size"] == 25
+        m = json.loads((enc / "results" / "metrics.json").read_text())
+        assert m["reduced"] and m["transitions"] == R.PRESETS["smoke"].transitions and len(m["curve"]) == 2
+        assert t1["repr_dir"] == str(enc) and "trained offline" in md
+    else:
+        assert t1["repr_dir"] is None
+        assert ("oracle VFS" in md) if rep.startswith("vfs+") else ("trained with the DDQN" in md)
 
 
 def test_a_baseline_refuses_the_critics_options():
     with pytest.raises(SystemExit, match="--critic-gate"):
         T.main(["--preset", "smoke", "--repr", "ae", "--critic-gate"])
-
-
-def test_an_online_baseline_trains_with_the_ddqn(tmp_path):
-    T.main(["--preset", "smoke", "--repr", "curl", "--out", str(tmp_path)])
-    res = tmp_path / "results" / "curl"
-    t1 = json.loads((res / "table1.json").read_text())
-    assert t1["repr"] == "curl" and t1["repr_dir"] is None
-    md = (res / "table1.md").read_text()
-    assert "paper CURL (online)" in md and "trained with the DDQN" in md
-    t2 = (res / "table2.md").read_text()
-    assert "paper CURL (online)" in t2 and "MultiRoom-N2-S4" in t2
+    with pytest.raises(SystemExit, match="--critic-gate reads Z"):
+        T.main(["--preset", "smoke", "--repr", "vfs+raw", "--critic-gate"])
+    with pytest.raises(SystemExit, match="--repr-dim must be >= 1"):
+        T.main(["--preset", "smoke", "--repr", "ae", "--repr-dim", "0"])
