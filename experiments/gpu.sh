@@ -10,10 +10,13 @@
 # PART headline (issues 12, 13, 14): bench_manip_skills (MJX beside C MuJoCo on the host cores, camera
 #   included), train_skills --preset full, then train_maze --preset full with the learned critics and
 #   policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
+# PART baselines (issue 17): train_repr --method cpc --preset full (collection + fit), then train_maze --preset
+#   full --repr raw on MultiRoom-N4-S5 (the online baseline: an encoder update per DDQN update); the logs' progress
+#   bars give the per-chunk times where a step runs out of time
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -56,4 +59,8 @@ case $part in
     else
       echo "no trained skills: train_maze and bench_ddqn with learned skills not run" | tee -a "$log"
     fi ;;
+  baselines)
+    step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
+    step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
+      --results "$out/maze_raw_full" ;;
 esac
