@@ -3,10 +3,10 @@ table (with the VFS + X combinations), Table 2 zero-shot and the embedding-size 
 
     python -m experiments.maze_summary [RESULTS]   # default results/maze -> RESULTS/summary.md
 
-Reads the `table1.json` / `table2.json` that `train_maze` wrote in RESULTS and its direct sub-folders
-(not `partial/`, nor deeper folders, where older runs are kept), one row per (representation, size,
-critics, policies); where two folders hold the same row and task, the first (RESULTS itself, then by
-name) is shown. The paper's KC3 / KC7 columns take our
+Reads the `table1.json` / `table2.json` / `sweep.json` that `train_maze` wrote in RESULTS and its direct
+sub-folders (a folder's `partial/` tables where its run has not finished; not deeper folders, where older
+runs are kept), one row per (representation, size, critics, policies); where two folders hold the same row
+and task, the first (RESULTS itself, then by name) is shown. The paper's KC3 / KC7 columns take our
 goal-square KeyCorridor where a row has it (the baselines train there), else MiniGrid's KeyCorridor.
 Each cell is ours with the paper's number in brackets; an empty cell was not run.
 """
@@ -43,16 +43,21 @@ def _label(meta) -> tuple[str, str]:
 def collect(results: pathlib.Path) -> dict:
     """{label: {"paper": name, "table1": {task: row}, "table2": {task: row}, "sources": [paths]}}."""
     rows = {}
-    files = [results / "table1.json", *sorted(results.glob("*/table1.json"))]
-    for f in files:
-        if not f.exists() or f.parent.name == "partial":
+    folders = [results, *sorted(d for d in results.iterdir() if d.is_dir() and d.name != "partial")]
+    for d in folders:
+        f = d / "table1.json" if (d / "table1.json").exists() else d / "partial" / "table1.json"
+        if not f.exists():
             continue
         t1 = json.loads(f.read_text())
         label, paper = _label(t1)
-        r = rows.setdefault(label, {"paper": paper, "table1": {}, "table2": {}, "sources": []})
+        r = rows.setdefault(label, {"paper": paper, "table1": {}, "table2": {}, "sweeps": {}, "sources": []})
         r["sources"].append(str(f.parent.relative_to(ROOT) if f.is_relative_to(ROOT) else f.parent))
         for t, v in t1.get("rows", {}).items():
             r["table1"].setdefault(t, v)
+        sw = f.parent / "sweep.json"
+        if sw.exists():
+            for t, v in json.loads(sw.read_text()).get("sweeps", {}).items():
+                r["sweeps"].setdefault(t, v)
         t2 = f.parent / "table2.json"
         if t2.exists():
             for t, v in json.loads(t2.read_text()).get("rows", {}).items():
@@ -88,6 +93,16 @@ def summary_md(rows: dict, paper_tables: dict) -> str:
         out += [f"\n## {title}\n\n| row | " + " | ".join(cols) + " |\n" + "|---" * (len(cols) + 1) + "|\n", *body]
         if not body:
             out.append("| (no rows run yet) |" + " |" * len(cols) + "\n")
+    out.append("\n## Sweeps\n\nEvery row gets the same vmapped sweep (its preset's configs); the validation success of "
+               "each config (validation layouts, never the test ones) and the one reported (*).\n\n"
+               "| row | task | configs (lr, gamma, eps decay, target period): validation success |\n|---|---|---|\n")
+    for label, r in rows.items():
+        for t, sw in r["sweeps"].items():
+            vals = sw.get("validation_success") or [None] * len(sw["configs"])
+            cells = [f"({c['lr']:g}, {c['gamma']:g}, {c['eps_decay_iters']}, {c['target_period']}): "
+                     + ("-" if v is None else f"{v:.2f}") + ("*" if i == sw.get("chosen") else "")
+                     for i, (c, v) in enumerate(zip(sw["configs"], vals, strict=True))]
+            out.append(f"| {label} | {t} | {'; '.join(cells)} |\n")
     out.append("\n## Sources\n\n" + "".join(f"- {label}: {', '.join(f'`{s}`' for s in r['sources'])}\n"
                                            for label, r in rows.items()))
     return "".join(out)

@@ -1,0 +1,41 @@
+"""`experiments.maze_summary`: rows from several results folders, each beside the paper's number."""
+
+import json
+
+from experiments import maze_summary as S
+from experiments import runinfo
+
+
+def _row(success, spl):
+    return {"eps_0.05": {"success": success, "spl": spl}}
+
+
+def _write(folder, meta, rows, t2=None, sweeps=None):
+    folder.mkdir(parents=True)
+    (folder / "table1.json").write_text(json.dumps({**meta, "rows": rows}))
+    if t2 is not None:
+        (folder / "table2.json").write_text(json.dumps({"rows": t2}))
+    if sweeps is not None:
+        (folder / "sweep.json").write_text(json.dumps({"sweeps": sweeps}))
+
+
+def test_summary_puts_each_row_beside_the_papers(tmp_path):
+    res = tmp_path / "maze"
+    _write(res, {"critics": "oracle", "policies": "oracle"}, {"MultiRoom-N2-S4": _row(1.0, 0.98)})
+    _write(res / "ae" / "partial", {"repr": "ae", "repr_dim": 13, "critics": "oracle", "policies": "oracle"},
+           {"MultiRoom-N4-S5": _row(0.25, 0.2), "KeyCorridorGoal-S6R3": _row(0.5, 0.4)},
+           t2={"MultiRoom-N10-S4": _row(0.1, 0.05)},
+           sweeps={"MultiRoom-N4-S5": {"configs": [{"lr": 1e-3, "gamma": 0.9, "eps_decay_iters": 1000,
+                                                    "target_period": 500}], "validation_success": [0.3],
+                                       "chosen": 0}})
+    _write(res / "vae_26", {"repr": "vae", "repr_dim": 26, "critics": "oracle", "policies": "oracle"},
+           {"MultiRoom-N10-S4": _row(0.6, 0.5)})
+    _write(res / "learned" / "old", {"critics": "learned", "policies": "learned"}, {"MultiRoom-N2-S4": _row(0, 0)})
+    md = S.summary_md(S.collect(res), runinfo.paper_tables())
+    assert "| VFS (oracle) | 1.00 (0.98) | (0.92) |" in md  # Table 1 MR2, paper 0.98; MR4 not run
+    assert "| AE (oracle policies) | (0.70) | 0.25 (0.64) |" in md
+    assert "0.50 (0.33)" in md  # AE's KC7 cell takes the goal-square KeyCorridor-S6R3
+    assert "| AE (oracle policies) | (0.41) | 0.10 (0.23) |" in md  # Table 2, zero-shot
+    assert "| VAE (2x) (oracle policies) | 0.60 (0.61) | (0.51) |" in md  # the size ablation
+    assert "(0.001, 0.9, 1000, 500): 0.30*" in md
+    assert "learned critics" not in md  # deeper folders (older runs) are not read
