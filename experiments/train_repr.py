@@ -76,6 +76,20 @@ def transitions(p: Preset, seed: int, cache: pathlib.Path | None) -> tuple[dict,
     return data, held
 
 
+def spread(embed, params, held: dict, n: int = 1024) -> dict:
+    """What the embedding separates: the mean distance between an observation's and the next one's embedding
+    (one skill apart, same layout) against the mean distance between two random held-out observations
+    (mostly other layouts), and their ratio. A ratio near 0: the embedding encodes the layout, hardly the
+    agent's progress in it, which is what the high level must see."""
+    f = jax.jit(lambda o: embed(params, o))
+    m = min(n, len(held["obs"].image))
+    take = lambda o: jax.tree.map(lambda x: x[:m], o)
+    za, zb = np.asarray(f(take(held["obs"]))), np.asarray(f(take(held["next"])))
+    step = float(np.linalg.norm(za - zb, axis=-1).mean())
+    pair = float(np.linalg.norm(za - np.roll(za, 1, axis=0), axis=-1).mean())
+    return {"step_distance": step, "pair_distance": pair, "step_to_pair": step / max(pair, 1e-12)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method", choices=B.METHODS, required=True)
@@ -127,6 +141,7 @@ def main(argv=None):
              for i in range(0, n - bs + 1, bs)]
     held_out = {"loss": float(np.mean([x[0] for x in parts])),
                 **{k: float(np.mean([x[1][k] for x in parts])) for k in parts[0][1]}, "n": n}
+    held_out.update(spread(obj.embed, fs.params["encoder"], held))
     B.save_encoder(out, a.method, obj.embed, fs.params["encoder"])
     meta.update(wall_s=time.perf_counter() - t0, data_s=t_data, fit_s=sum(h["seconds"] for h in hist),
                 transitions=len(data["obs"].image), memory_mb=sum(x.nbytes for x in jax.tree.leaves(data)) / 2 ** 20)

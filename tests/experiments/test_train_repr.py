@@ -1,8 +1,8 @@
 """Every maze baseline end to end at the smoke preset (issue 17): `train_maze --repr X --preset smoke`, the
 offline encoders (AE, CPC) trained first by `train_repr` (smoke), the online ones (Raw, VAE, CURL) with the
-DDQN, and one VFS + X combination (Z(s) beside the Raw encoder); the same DDQN and skills. The tables show
-the paper's row for that baseline beside ours, and the zero-shot rows run the 7x7-trained policy on a 25x25
-MultiRoom."""
+DDQN; the same DDQN and skills. The tables show the paper's row for that baseline beside ours, and the
+zero-shot rows run the 7x7-trained policy on a 25x25 MultiRoom. (The VFS + X combinations are tested by
+their parts: `tests/repr/test_online.py` trains one under the DDQN, `test_maze_reprs.py` builds each.)"""
 
 import json
 
@@ -13,12 +13,12 @@ from experiments import train_repr as R
 from experiments.maze_reprs import BASELINES, PAPER_NAMES
 
 
-@pytest.mark.parametrize("rep", BASELINES + ("vfs+raw",))
+@pytest.mark.parametrize("rep", BASELINES)
 def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
     args = ["--preset", "smoke", "--repr", rep, "--out", str(tmp_path / "maze")]
     T.main(args + (["--repr-dir", str(enc)] if rep in ("ae", "cpc") else []))
-    res = tmp_path / "maze" / "results" / rep.replace("+", "_")
+    res = tmp_path / "maze" / "results" / rep
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["repr"] == rep and t1["repr_dim"] == 13 and T.PRESETS["smoke"].tasks[0] in t1["rows"]
     md = (res / "table1.md").read_text()
@@ -32,8 +32,7 @@ def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
         assert m["reduced"] and m["transitions"] == R.PRESETS["smoke"].transitions and len(m["curve"]) == 2
         assert t1["repr_dir"] == str(enc) and "trained offline" in md
     else:
-        assert t1["repr_dir"] is None
-        assert ("oracle VFS" in md) if rep.startswith("vfs+") else ("trained with the DDQN" in md)
+        assert t1["repr_dir"] is None and "trained with the DDQN" in md
 
 
 def test_a_baseline_refuses_the_critics_options():
