@@ -69,6 +69,22 @@ def vfs_label(meta) -> str:
     return vfs
 
 
+def row_note(meta) -> str:
+    """One sentence on what this row's DDQN read and where it came from."""
+    rep, label = _repr(meta), vfs_label(meta)
+    if label == "oracle VFS":
+        return "This row is the oracle VFS: exact critics, oracle skill policies."
+    where = (f"the encoder (`{meta.get('repr_dir')}`) was trained offline by `experiments.train_repr` without the "
+             "skills' values" if meta.get("repr_dir") else
+             "the encoder is trained with the DDQN (`vfs_jax.repr.online`)")
+    if rep.name == "vfs":
+        return (f"This row: {label} (learned: from `{meta.get('skills')}`, trained by `experiments.train_skills`; "
+                "oracle: exact values / BFS policies).")
+    if rep.with_z:
+        return f"This row: {label}, Z(s) beside a {rep.dim}-d {rep.base} embedding; {where}."
+    return f"This row: {label}; {where}, under the same DDQN and skills as the VFS rows."
+
+
 def table1_md(meta, rows, paper, cols) -> str:
     ceiling = {}
     for path in CEILINGS:
@@ -78,15 +94,7 @@ def table1_md(meta, rows, paper, cols) -> str:
     out = [f"# Table 1: success rate (and SPL) of {row} + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
            "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. "
-           + ("This row is the oracle VFS: exact critics, oracle skill policies."
-              if vfs_label(meta) == "oracle VFS" else
-              f"This row: {vfs_label(meta)}; the encoder (`{meta.get('repr_dir')}`) was trained offline by "
-              "`experiments.train_repr` without the skills' values, under the same DDQN and skills as the VFS rows."
-              if meta.get("repr_dir") else
-              f"This row: {vfs_label(meta)}; the encoder is trained with the DDQN (`vfs_jax.repr.online`), under the "
-              "same DDQN and skills as the VFS rows." if not _repr(meta).with_z else
-              f"This row: {vfs_label(meta)} (learned: from `{meta.get('skills')}`, trained by "
-              "`experiments.train_skills`; oracle: exact values / BFS policies).") + "\n\n",
+           + row_note(meta) + "\n\n",
            f"| task | paper {row} | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
            "skills/ep | "
            "scripted ceiling | n |\n|---|---|---|---|---|---|---|---|---|\n"]
