@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 import functools
 import pathlib
+import shutil
 import sys
 import time
 
@@ -387,6 +388,7 @@ def main(argv=None):
         # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
         write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, table1,
                       table2, sweep_log, curves)
+    shutil.rmtree(results / "partial", ignore_errors=True)  # the finished tables replace the partial ones
     return table1, table2
 
 

@@ -22,6 +22,7 @@ def test_smoke_preset_end_to_end(tmp_path):
     row = t1["rows"][TASK]["eps_0.05"]
     assert row["n"] == SMOKE.layouts * SMOKE.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
     assert "MultiRoom-N2-S4" in json.loads((res / "table2.json").read_text())["rows"]
+    assert not (res / "partial").exists()  # finished tables leave no partial copy behind
     md = (res / "table1.md").read_text()
     assert "paper VFS" in md and "REDUCED" in md and TASK in md
     assert (res / f"curve_{TASK}.png").stat().st_size > 1000
