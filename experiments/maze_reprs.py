@@ -14,8 +14,6 @@ BASELINES = OFFLINE + ONLINE
 COMBOS = tuple(f"vfs+{x}" for x in ("raw", "ae", "vae", "cpc"))  # the appendix's VFS + X rows
 REPRS = ("vfs",) + BASELINES + COMBOS
 DIM = 13  # the paper's maze embedding (1x)
-ABLATION_DIMS = (13, 26, 65)  # 1x, 2x, 5x (App. A.1's embedding-size ablation: CURL, VAE, AE)
-ABLATION = ("curl", "vae", "ae")
 # The cpu preset's tasks of each kind of row (issue 17): one seed x the sweep, so every baseline fits the CPU's
 # hours. The goal-square KeyCorridors stand for the paper's KC columns (KeyCorridorGoal-S6R3 is Table 2's source).
 BASELINE_TASKS = ("MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S3R3",
@@ -65,7 +63,7 @@ class Repr:
         for other VFS rows; '<base>[_<dim>][_learned-policies]' for a baseline; 'vfs_<base>[_<dim>]' plus the
         VFS row's own suffix for a combination."""
         size = "" if self.dim == DIM else f"_{self.dim}"
-        if self.name == "vfs" or self.with_z:
+        if self.with_z:
             if (critics, policies) == ("oracle", "oracle"):
                 vfs = ""
             elif (critics, policies) == ("learned", "learned"):

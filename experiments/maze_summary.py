@@ -17,6 +17,7 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import DIM, Repr
+from experiments.maze_tables import T2_NAMES
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
@@ -27,7 +28,6 @@ TABLES = (("Table 1: success rate", "table1", "table1_success", "success"),
           ("Table 2: zero-shot success, trained on KC7 (KeyCorridorGoal-S6R3)", "table2",
            "table2_zero_shot_from_KC7_success", "success"),
           ("Appendix: embedding size (success)", "table1", "appendix_embedding_size_success", "success"))
-T2_NAMES = {"Raw Observations": "Raw"}
 
 
 def _label(meta) -> tuple[str, str]:

@@ -112,12 +112,18 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
                        "train_transitions": int(train.o.shape[0])}
 
 
+@functools.lru_cache(maxsize=1)
+def _pooled_pairs(data: str, n_train: int, size: int) -> Transitions:
+    """Consecutive pooled images of the training shards, read once for both encoders (VAE, CPC)."""
+    return transitions(manip_methods.make("Raw Image", image_size=size), pathlib.Path(data), range(n_train))
+
+
 def train_encoder(p: Preset, name: str, task: str, data, out: pathlib.Path, n_train: int):
     """The VAE / CPC image encoder (`vfs_jax.repr.image_baselines`, 100-d), trained offline on consecutive
     pooled images of the training shards (orbax checkpoints: rerun to resume). ((objective, encoder params),
     info: history and the run's config, which binds the model trained over this encoder)."""
     obj = ImageBaseline(manip_methods.ENCODED[name], size=p.image_size, channels=p.image_channels)
-    pairs = transitions(manip_methods.make("Raw Image", image_size=obj.size), data, range(n_train))
+    pairs = _pooled_pairs(str(data), n_train, obj.size)
     cfg = OfflineConfig(batch=p.model.batch, updates_per_chunk=p.model.updates_per_chunk)
     fit = OfflineFit(cfg, obj)
     config = {"preset": p.name, "task": task, "method": name, "objective": repr(obj), "fit": dataclasses.asdict(cfg),

@@ -50,6 +50,15 @@ def cell_accuracy(cells, obs: SkillObs) -> jax.Array:
     return ok.mean()
 
 
+def gaussian_latent(out, dim: int, key) -> tuple[jax.Array, jax.Array]:
+    """(z, KL): a VAE's sample from an encoder output [..., 2 dim] read as (mean, log-variance clipped to
+    [-10, 10]), by the reparameterisation trick, and the batch mean of KL(q || N(0, I)). The maze's online
+    VAE and the table-top VAE share it."""
+    mean, logvar = out[..., :dim], jnp.clip(out[..., dim:], -10.0, 10.0)
+    z = mean + jnp.exp(0.5 * logvar) * jax.random.normal(key, mean.shape)
+    return z, 0.5 * (jnp.exp(logvar) + mean ** 2 - 1.0 - logvar).sum(-1).mean()
+
+
 def info_nce(anchors, positives, w) -> tuple[jax.Array, jax.Array]:
     """(loss, accuracy): InfoNCE with bilinear scores s_ij = a_i W p_j; row i's positive is p_i, the other
     rows' positives its negatives. Accuracy: how often the positive scores highest."""

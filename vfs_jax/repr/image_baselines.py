@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from vfs_jax.nets import Conv3x3
-from vfs_jax.repr.baselines import info_nce
+from vfs_jax.repr.baselines import gaussian_latent, info_nce
 
 METHODS = ("vae", "cpc")
 DIM = 100  # the paper's table-top embedding size
@@ -102,10 +102,7 @@ class ImageBaseline:
             zp = self.embed(params["encoder"], jnp.asarray(batch["next"], jnp.float32))
             loss, acc = info_nce(za, zp, params["w"])
             return loss, {"accuracy": acc}
-        out = self._enc.apply(params["encoder"], x)
-        mean, logvar = out[..., : self.dim], jnp.clip(out[..., self.dim:], -10.0, 10.0)
-        z = mean + jnp.exp(0.5 * logvar) * jax.random.normal(key, mean.shape)
+        z, kl = gaussian_latent(self._enc.apply(params["encoder"], x), self.dim, key)
         recon = ImageDecoderNet(self.size, self.channels_in, self.hidden).apply(params["decoder"], z)
         sq = ((recon - x) ** 2).reshape(x.shape[0], -1).sum(-1).mean()
-        kl = 0.5 * (jnp.exp(logvar) + mean ** 2 - 1.0 - logvar).sum(-1).mean()
         return sq + self.beta * kl, {"mse": sq / (self.size * self.size * self.channels_in)}

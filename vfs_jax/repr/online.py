@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from vfs_jax.nets import pad_grid
-from vfs_jax.repr.baselines import info_nce, reconstruction_loss
+from vfs_jax.repr.baselines import gaussian_latent, info_nce, reconstruction_loss
 from vfs_jax.repr.encoders import SIZE, Encoder, GridDecoder, padded
 from vfs_jax.vfs import SkillObs
 
@@ -70,11 +70,8 @@ class OnlineEncoder:
         if self.kind == "raw":
             return jnp.float32(0.0)
         if self.kind == "vae":
-            out = self.enc(params["encoder"], obs)
-            mean, logvar = out[..., : self.dim], jnp.clip(out[..., self.dim:], -10.0, 10.0)
-            z = mean + jnp.exp(0.5 * logvar) * jax.random.normal(key, mean.shape)
+            z, kl = gaussian_latent(self.enc(params["encoder"], obs), self.dim, key)
             cells, carry = GridDecoder(self.size).apply(params["decoder"], z)
-            kl = 0.5 * (jnp.exp(logvar) + mean ** 2 - 1.0 - logvar).sum(-1).mean()
             return reconstruction_loss(cells, carry, padded(obs, self.size)) + self.beta * kl
         k1, k2 = jax.random.split(key)
         o = padded(obs, self.size)
