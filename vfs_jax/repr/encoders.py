@@ -21,8 +21,8 @@ from vfs_jax.repr.base import zero_loss
 from vfs_jax.vfs import SkillObs
 
 SIZE = 25
-# Channels of every conv layer. 16, not 32: on the 2-core CPU an AE update (batch 128) costs 344 ms at 32 and a
-# CPC one 358 ms against 136 ms at 16 (session 14), and the cpu presets must fit their hours.
+# Channels of every conv layer. 16, not 32: on the 2-core CPU a CPC update (batch 128) costs 137 ms at 16 against
+# 387 ms at 32 (`python -m experiments.bench_repr`), and the cpu presets must fit their hours.
 FEATURES = 16
 N_STATES = 4  # the state channel: a door's open / closed / locked, or the agent's direction (0-3)
 
