@@ -34,13 +34,14 @@ def _measure(policy, critics, cparams, states):
 
 
 def _batched(fn, states, n: int) -> dict:
-    """`fn` over the first `n` states in batches of BATCH (one compiled shape), concatenated on the host."""
-    parts = []
-    for i in range(0, n, BATCH):
-        idx = np.arange(i, min(i + BATCH, n))
-        idx = np.concatenate([idx, np.full(BATCH - len(idx), idx[-1])])
+    """`fn` over the first `n` states in batches of min(BATCH, n) (one compiled shape), concatenated on the
+    host."""
+    parts, b = [], min(BATCH, n)
+    for i in range(0, n, b):
+        idx = np.arange(i, min(i + b, n))
+        idx = np.concatenate([idx, np.full(b - len(idx), idx[-1])])
         out = jax.device_get(fn(jax.tree.map(lambda x: x[idx], states)))
-        parts.append({k: v[: min(BATCH, n - i)] for k, v in out.items()})
+        parts.append({k: v[: min(b, n - i)] for k, v in out.items()})
     return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
 
 
@@ -48,33 +49,35 @@ def _bind(policy):
     return lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
 
 
-def training_thresholds(policy, critics, cparams, states, n: int = 2000):
+def measurer(policy, critics):
+    """The jitted `_measure` of a policy and critics, `fn(states) -> dict`: one compile serves the training
+    thresholds and the held-out evaluation (same batch shape), where two programs compiled ~90 s in a smoke run."""
+    f = jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
+    return lambda cparams: (lambda s: f(getattr(policy, "params", ()), cparams, s))
+
+
+def training_thresholds(policy, critics, cparams, states, n: int = 2000, measure=None):
     """Per-skill (lo, hi) fitted on training states: the critics' values against the three-way labels
-    of the returns of the skills' own policies (the data the critics learn from, not the oracle)."""
+    of the returns of the skills' own policies (the data the critics learn from, not the oracle).
+    `measure`: a `measurer(policy, critics)` to share with `evaluate`."""
     n = min(n, int(jax.tree.leaves(states)[0].shape[0]))
-    lib, g = critics.library, critics.gamma
-
-    def fn(pp, cp, s):
-        ret, _, _ = skill_returns(s, _bind(policy)(pp), lib, g)
-        return {"v": critics(cp, skill_obs(s)), "ret": ret}
-
-    f = jax.jit(fn)
-    r = _batched(lambda s: f(getattr(policy, "params", ()), cparams, s), states, n)
-    exact = thresholds(g, int(max(s.tau for s in lib)))
+    g = critics.gamma
+    r = _batched((measure or measurer(policy, critics))(cparams), states, n)
+    exact = thresholds(g, int(max(s.tau for s in critics.library)))
     labels = np.asarray(classify(jnp.asarray(r["ret"]), *exact))
-    return fit_thresholds(r["v"], labels, exact)
+    return fit_thresholds(r["v_hat"], labels, exact)
 
 
-def evaluate(p, policy, critics, cparams, key, lo=None, hi=None) -> dict:
+def evaluate(p, policy, critics, cparams, key, lo=None, hi=None, measure=None) -> dict:
     """Held-out measurements (module docstring); the three-way reading uses (lo, hi), by default the
-    critics' exact-class midpoints."""
+    critics' exact-class midpoints. The held-out pool has the training pool's shape where the preset's
+    sizes match (smoke), so its walker programs are compiled once."""
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.held_out * len(p.tasks), size=getattr(p, "size", 25))
     st = filled(sampler, key)
     states, task = st.pool, np.asarray(st.pool_task)
     n = task.shape[0]
-    measure = jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
-    r = _batched(lambda s: measure(getattr(policy, "params", ()), cparams, s), states, n)
+    r = _batched((measure or measurer(policy, critics))(cparams), states, n)
     fitted = lo is not None
     if not fitted:
         lo, hi = critics.thresholds

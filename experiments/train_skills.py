@@ -26,7 +26,7 @@ from vfs_jax.run import Run, run_chunks, write_json
 from vfs_jax.skills import default_library
 from vfs_jax.skills.bundle import load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
-from vfs_jax.skills.starts import TASKS, StartSampler, filled
+from vfs_jax.skills.starts import TASKS, StartSampler, compiled, filled
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -50,7 +50,7 @@ class Preset:
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 8, 64,
                     A2CConfig(n_envs=8, updates_per_chunk=10), 2, CriticConfig(batch=8, updates_per_chunk=5), 2,
-                    held_out=16, results="runs/skills/smoke/results", size=7),
+                    held_out=64, results="runs/skills/smoke/results", size=7),  # held-out pool = training pool's shape
     "cpu": Preset("cpu", TASKS, 16, 16 * 8 * 16, A2CConfig(n_envs=16, updates_per_chunk=250), 24,
                   CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 36, held_out=2000),
     "full": Preset("full", TASKS, 64, 64 * 8 * 16, A2CConfig(n_envs=64, updates_per_chunk=250), 40,
@@ -61,7 +61,7 @@ PRESETS = {
 @functools.lru_cache(maxsize=None)
 def _jitted(learner):
     """Compiled init / chunk / walker step of a learner (a frozen dataclass), once per process."""
-    return jax.jit(learner.init), jax.jit(learner.chunk), jax.jit(learner.sampler.step)
+    return jax.jit(learner.init), jax.jit(learner.chunk), compiled(learner.sampler)[1]
 
 
 def skill_mesh(devices: int | None, batch: int):
@@ -156,14 +156,15 @@ def main(argv=None):
                                   gs.params, a.passable, devices=a.devices, achieved=a.achieved)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
-    from experiments.skill_metrics import evaluate, figures, training_thresholds
+    from experiments.skill_metrics import evaluate, figures, measurer, training_thresholds
 
-    lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool)
+    measure = measurer(policy, ct.critics)
+    lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
         save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
-                       lo, hi)
+                       lo, hi, measure)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
     save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
     # training times from the histories: a resumed phase reports the time it took when it ran

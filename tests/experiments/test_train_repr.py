@@ -2,7 +2,11 @@
 offline encoders (AE, CPC) trained first by `train_repr` (smoke), the online ones (Raw, VAE, CURL) with the
 DDQN; the same DDQN and skills. The tables show the paper's row for that baseline beside ours, and the
 zero-shot rows run the 7x7-trained policy on a 25x25 MultiRoom. (The VFS + X combinations are tested by
-their parts: `tests/repr/test_online.py` trains one under the DDQN, `test_maze_reprs.py` builds each.)"""
+their parts: `tests/repr/test_online.py` trains one under the DDQN, `test_maze_reprs.py` builds each.)
+
+Each run is compile-bound (~85-140 s on 2 cores). CI runs one offline (CPC) and one online (CURL: auxiliary loss
+and augmentation) baseline end to end; AE, Raw and VAE, whose losses and updates are tested on their own in
+tests/repr, run end to end under `make test-slow`."""
 
 import json
 
@@ -13,7 +17,10 @@ from experiments import train_repr as R
 from experiments.maze_reprs import BASELINES, PAPER_NAMES
 
 
-@pytest.mark.parametrize("rep", BASELINES)
+CI_E2E = ("cpc", "curl")
+
+
+@pytest.mark.parametrize("rep", [r if r in CI_E2E else pytest.param(r, marks=pytest.mark.slow) for r in BASELINES])
 def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
     args = ["--preset", "smoke", "--repr", rep, "--out", str(tmp_path / "maze")]

@@ -125,7 +125,9 @@ class StartSampler:
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(sampler: StartSampler):
+def compiled(sampler: StartSampler):
+    """The jitted (init, step) of a sampler, one pair per distinct sampler in a process (learners and
+    held-out sets with the same sizes share them)."""
     return jax.jit(sampler.init), jax.jit(sampler.step)
 
 
@@ -133,7 +135,7 @@ def filled(sampler: StartSampler, key, step=None) -> Starts:
     """A pool of states all visited by the walkers (not the initial placeholder): `init`, then
     `fill_steps` jitted walker steps from the host (pass a jitted `sampler.step` to reuse a compile).
     Held-out sets are `filled(dataclasses.replace(sampler, pool_size=n), held_out_key).pool`."""
-    init, own_step = _compiled(sampler)
+    init, own_step = compiled(sampler)
     step = step or own_step
     st = init(key)
     for _ in range(sampler.fill_steps):
