@@ -17,7 +17,7 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import DIM, Repr
-from experiments.maze_tables import T2_NAMES
+from experiments.maze_tables import T2_NAMES, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
@@ -65,9 +65,13 @@ def collect(results: pathlib.Path) -> dict:
     return rows
 
 
-def _cell(ours: dict, tasks, metric: str, paper) -> str:
+def _cell(ours: dict, tasks, metric: str, paper, kind: str = "table1") -> str:
     hit = next((ours[t] for t in tasks if t in ours), None)
-    mine = "" if hit is None else f"{hit['eps_0.05'][metric]:.2f}"
+    mark = ""
+    if hit is not None and kind == "table2":  # the paper's protocol where measured, else all 13 skills (+)
+        target, every = zero_shot(hit)
+        hit, mark = (target, "") if target else (every, "+")
+    mine = "" if hit is None else f"{hit['eps_0.05'][metric]:.2f}{mark}"
     ref = "" if paper is None else f"({paper:.2f})"
     return f"{mine} {ref}".strip()
 
@@ -87,12 +91,15 @@ def summary_md(rows: dict, paper_tables: dict) -> str:
             if name not in t["rows"]:
                 continue
             prow = t["rows"][name]
-            cells = [_cell(r[kind], COLS[c], metric, prow[i]) for i, c in enumerate(cols)]
+            cells = [_cell(r[kind], COLS[c], metric, prow[i], kind) for i, c in enumerate(cols)]
             if any(c and not c.startswith("(") for c in cells):
                 body.append(f"| {label} | " + " | ".join(cells) + " |\n")
         out += [f"\n## {title}\n\n| row | " + " | ".join(cols) + " |\n" + "|---" * (len(cols) + 1) + "|\n", *body]
         if not body:
             out.append("| (no rows run yet) |" + " |" * len(cols) + "\n")
+        if kind == "table2":
+            out.append("\nThe policy picks only among the target's own skills, as in the paper (\"we ignore any invalid "
+                       "actions\"); + marks a row measured before that protocol, with all 13 skills selectable.\n")
     out.append("\n## Sweeps\n\nEvery row gets the same vmapped sweep (its preset's configs); the validation success of "
                "each config (validation layouts, never the test ones) and the one reported (*).\n\n"
                "| row | task | configs (lr, gamma, eps decay, target period): validation success |\n|---|---|---|\n")

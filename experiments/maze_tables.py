@@ -118,14 +118,26 @@ def table1_md(meta, rows, paper, cols) -> str:
 T2_NAMES = {"Raw Observations": "Raw"}  # Table 2's name of a Table 1 row where they differ
 
 
+def zero_shot(row: dict) -> tuple[dict | None, dict]:
+    """(the paper's protocol: only the target's skills, or None where not measured; all 13 skills) of a Table 2
+    row. Rows written before the protocol existed (no "skills" key) hold only the all-skills numbers."""
+    if row.get("skills") == "target":
+        return row, row["all_skills"]
+    return None, row
+
+
 def table2_md(meta, rows, transfer, paper) -> str:
     p2 = paper["table2_zero_shot_from_KC7_success"]
     out = ["# Table 2: zero-shot transfer\n\n", _header(meta)]
     if not rows:
         return "".join(out + ["Not run in this invocation (the source task was not trained).\n"])
-    out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets.\n\n"
+    out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets. As in the paper (§5.2: \"we "
+               "ignore any invalid actions\"), the policy picks only among the target's own skills "
+               "(`vfs_jax.skills.available`: those whose object the target's generator places; for MultiRoom "
+               "GoTo(door), GoTo(goal), OpenDoor, UnlockDoor); the last columns let it pick any of the 13.\n\n"
                f"| target | paper {paper_row(meta)} | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) "
-               "| SPL | ours HRL-Target |\n|---|---|---|---|---|---|---|\n")
+               "| SPL | ours, all 13 skills (eps 0.05) | (eps 0) | ours HRL-Target |\n"
+               "|---|---|---|---|---|---|---|---|---|\n")
     cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
     for t, r in rows.items():
         c = cols.get(t)
@@ -134,8 +146,10 @@ def table2_md(meta, rows, transfer, paper) -> str:
         pv = "" if pval is None else f"{pval:.2f}"
         ph = f"{p2['rows']['HRL-Target'][p2['columns'].index(c)]:.2f}" if c else ""
         tgt = _fmt(r["hrl_target"]) if "hrl_target" in r else "not trained here"
-        out.append(f"| {t} | {pv} | {ph} | {_fmt(r['eps_0.05'])} | {_fmt(r['eps_0.0'])} | {r['eps_0.05']['spl']:.2f} "
-                   f"| {tgt} |\n")
+        ours, every = zero_shot(r)
+        mine = (f"{_fmt(ours['eps_0.05'])} | {_fmt(ours['eps_0.0'])} | {ours['eps_0.05']['spl']:.2f}" if ours
+                else "not measured (an earlier run) | | ")
+        out.append(f"| {t} | {pv} | {ph} | {mine} | {_fmt(every['eps_0.05'])} | {_fmt(every['eps_0.0'])} | {tgt} |\n")
     out.append(_earlier(meta, rows))
     return "".join(out)
 

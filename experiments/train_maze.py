@@ -37,7 +37,7 @@ from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
 from vfs_jax.rl.ddqn import DDQNConfig, HParams, Trainer
 from vfs_jax.run import Run
-from vfs_jax.skills import OraclePolicy, default_library
+from vfs_jax.skills import OraclePolicy, available, default_library
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PAPER = runinfo.paper_tables()
@@ -209,14 +209,18 @@ class TaskRun:
         """One compiled evaluation per env: all runs' params, any layouts of that env, eps and cap traced."""
         if env.name not in self._evals:
             tr = dataclasses.replace(self.trainer, env=env)
-            self._evals[env.name] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap: E.episodes(
-                tr, p, layouts, k, eps, cap), in_axes=(0, None, 0, None, None)))
+            self._evals[env.name] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap, allowed: E.episodes(
+                tr, p, layouts, k, eps, cap, allowed), in_axes=(0, None, 0, None, None, None)))
         return self._evals[env.name]
 
-    def _eval(self, env, layouts, salt, eps, cap=None):
+    def _eval(self, env, layouts, salt, eps, cap=None, skills="all"):
+        """`skills`: "all" (the library) or "target" (only `env`'s own skills: Table 2's protocol)."""
         keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_real)
         keys = shard.put(shard.pad(keys, self.n_real, self.mesh), self.mesh)
-        out = self._eval_fn(env)(self.state.params, layouts, keys, jnp.float32(eps), jnp.int32(cap or env.max_steps))
+        allowed = jnp.asarray(available(self.trainer.library, env.objects) if skills == "target"
+                              else (True,) * len(self.trainer.library))
+        out = self._eval_fn(env)(self.state.params, layouts, keys, jnp.float32(eps), jnp.int32(cap or env.max_steps),
+                                 allowed)
         return jax.device_get(out)
 
     def train(self, stop_after: int | None = None):
@@ -259,11 +263,11 @@ class TaskRun:
         self.sweep_scores = [float(per_run[self.cfg_of_run == i].mean()) for i in range(len(self.p.sweep))]
         return int(np.argmax(self.sweep_scores))
 
-    def evaluate(self, on: str, cfg_index: int, eps: float) -> dict:
-        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates)."""
+    def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all") -> dict:
+        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates); `skills` as `_eval`."""
         env = M.make(on)
         layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
-        ev = self._eval(env, layouts, 5, eps)  # every run (one compiled shape); the chosen config's are kept
+        ev = self._eval(env, layouts, 5, eps, skills=skills)  # every run (one compiled shape); the chosen config's
         runs = self.cfg_of_run == cfg_index
         opt = np.broadcast_to(np.asarray(_optimal(on)(layouts)), ev["success"][runs].shape)
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
@@ -377,9 +381,10 @@ def main(argv=None):
               f"{table1[task]['eps_0.0']['success']:.2f} (eps 0), SPL {table1[task]['eps_0.05']['spl']:.2f}",
               file=sys.stderr)
         if preset.transfer and task == preset.transfer[0]:  # Table 2 as soon as its source is trained
-            for t in preset.transfer[1]:
-                table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
-                table2[t]["run"] = table1[task]["run"]
+            for t in preset.transfer[1]:  # the paper's protocol (the target's skills only), and all 13
+                table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps, "target") for eps in (0.05, 0.0)}
+                table2[t]["all_skills"] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+                table2[t].update(skills="target", run=table1[task]["run"])
         for t in table2:  # HRL-Target: the target task's own trained policy, once it exists
             if t in table1:
                 table2[t]["hrl_target"] = table1[t]["eps_0.05"]

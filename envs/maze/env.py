@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.maze import classic, core, keycorridor, multiroom
+from envs.maze import constants as C
 from envs.maze.render import render as render_state
 from envs.maze.state import State, Timestep
 
@@ -30,6 +31,7 @@ class Env:
 
     num_actions: int = 7
     plan: str = "goal"  # the subgoal sequence of `bfs.optimal_steps` for this task
+    objects: tuple[int, ...] = (C.GOAL,)  # object types (`constants`) the generator can place: a task's skills
 
     def __post_init__(self):
         if isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1:
@@ -69,13 +71,14 @@ def _multiroom(name, mg_id, n, size, max_steps=None):
     cfg = dict(min_rooms=n, max_rooms=n, max_size=size, max_steps=max_steps)
     gen = functools.partial(multiroom.generate, **cfg)
     batch = functools.partial(multiroom.generate_batch, **cfg)
-    return Env(name, mg_id, 25, 25, max_steps or n * 20, gen, batch)
+    return Env(name, mg_id, 25, 25, max_steps or n * 20, gen, batch, objects=(C.DOOR, C.GOAL))
 
 
 def _keycorridor(name, mg_id, s, r, goal=False):
     gen = functools.partial(keycorridor.generate, room_size=s, num_rows=r, goal=goal)
     side = (s - 1) * 3 + 1
-    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen, plan="key_door_goal" if goal else "key_door_ball")
+    return Env(name, mg_id, side, (s - 1) * r + 1, 30 * s * s, gen, plan="key_door_goal" if goal else "key_door_ball",
+               objects=(C.DOOR, C.KEY, C.GOAL if goal else C.BALL))
 
 
 _ENVS = {
@@ -93,7 +96,7 @@ _ENVS = {
         _keycorridor("KeyCorridorGoal-S3R3", "", 3, 3, goal=True),
         _keycorridor("KeyCorridorGoal-S6R3", "", 6, 3, goal=True),
         Env("DoorKey-8x8", "MiniGrid-DoorKey-8x8-v0", 8, 8, 640, functools.partial(classic.doorkey, size=8),
-            plan="key_door_goal"),
+            plan="key_door_goal", objects=(C.DOOR, C.KEY, C.GOAL)),
         Env("FourRooms", "MiniGrid-FourRooms-v0", 19, 19, 100, classic.fourrooms),
     ]
 }

@@ -21,7 +21,9 @@ def _write(folder, meta, rows, t2=None, sweeps=None):
 
 def test_summary_puts_each_row_beside_the_papers(tmp_path):
     res = tmp_path / "maze"
-    _write(res, {"critics": "oracle", "policies": "oracle"}, {"MultiRoom-N2-S4": _row(1.0, 0.98)})
+    zs = {**_row(0.9, 0.8), "skills": "target", "all_skills": _row(0.4, 0.3)}  # the paper's protocol and all 13
+    _write(res, {"critics": "oracle", "policies": "oracle"}, {"MultiRoom-N2-S4": _row(1.0, 0.98)},
+           t2={"MultiRoom-N4-S5": zs})
     _write(res / "ae" / "partial", {"repr": "ae", "repr_dim": 13, "critics": "oracle", "policies": "oracle"},
            {"MultiRoom-N4-S5": _row(0.25, 0.2), "KeyCorridorGoal-S6R3": _row(0.5, 0.4)},
            t2={"MultiRoom-N10-S4": _row(0.1, 0.05)},
@@ -35,7 +37,8 @@ def test_summary_puts_each_row_beside_the_papers(tmp_path):
     assert "| VFS (oracle) | 1.00 (0.98) | (0.92) |" in md  # Table 1 MR2, paper 0.98; MR4 not run
     assert "| AE (oracle policies) | (0.70) | 0.25 (0.64) |" in md
     assert "0.50 (0.33)" in md  # AE's KC7 cell takes the goal-square KeyCorridor-S6R3
-    assert "| AE (oracle policies) | (0.41) | 0.10 (0.23) |" in md  # Table 2, zero-shot
+    assert "| AE (oracle policies) | (0.41) | 0.10+ (0.23) |" in md  # Table 2, zero-shot, an all-skills row (+)
+    assert "| VFS (oracle) | 0.90 (0.87) | (0.67) |" in md  # the target's skills only, as in the paper
     assert "| VAE (2x) (oracle policies) | 0.60 (0.61) | (0.51) |" in md  # the size ablation
     assert "(0.001, 0.9, 1000, 500): 0.30*" in md
     assert "learned critics" not in md  # deeper folders (older runs) are not read

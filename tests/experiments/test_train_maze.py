@@ -21,7 +21,9 @@ def test_smoke_preset_end_to_end(tmp_path):
     assert t1["preset"] == "smoke" and t1["reduced"] and TASK in t1["rows"]
     row = t1["rows"][TASK]["eps_0.05"]
     assert row["n"] == SMOKE.layouts * SMOKE.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
-    assert "MultiRoom-N2-S4" in json.loads((res / "table2.json").read_text())["rows"]
+    zs = json.loads((res / "table2.json").read_text())["rows"]["MultiRoom-N2-S4"]
+    assert zs["skills"] == "target" and {"eps_0.05", "eps_0.0"} <= set(zs["all_skills"]) and zs["eps_0.05"]["n"] > 0
+    assert "ours, all 13 skills" in (res / "table2.md").read_text()
     assert not (res / "partial").exists()  # finished tables leave no partial copy behind
     md = (res / "table1.md").read_text()
     assert "paper VFS" in md and "REDUCED" in md and TASK in md
@@ -82,3 +84,11 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     md = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {**t1, "MultiRoom-N6": row},
                    T.PAPER, T.PAPER_COL)
     assert "Rows from earlier calls" in md and "MultiRoom-N2-S4: commit aaa" in md and "MultiRoom-N6:" not in md
+    from experiments.maze_tables import table2_md
+
+    new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()}}
+    md2 = table2_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True},
+                    {"MultiRoom-N4-S5": new, "MultiRoom-N10-S4": row}, ("KeyCorridorGoal-S6R3",), T.PAPER)
+    mr4, mr10 = (next(x for x in md2.splitlines() if x.startswith(f"| {t} ")) for t in ("MultiRoom-N4-S5", "MultiRoom-N10-S4"))
+    assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4
+    assert "not measured (an earlier run)" in mr10 and "| 1.00 [0.90, 1.00] |" in mr10  # an old row: all 13 skills

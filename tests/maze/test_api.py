@@ -54,3 +54,14 @@ def test_public_front_ends_have_docstrings():
         assert inspect.getdoc(obj), f"{obj} has no docstring"
     assert "terminated" in inspect.getdoc(SkillResult) and "truncated" in inspect.getdoc(SkillResult)
     assert "1.9" in inspect.getdoc(M.Env.step)  # the in-jit action rule is documented
+
+
+@pytest.mark.parametrize("name", M.NAMES)
+def test_objects_are_the_object_types_the_generator_places(name):
+    """`Env.objects` (a task's skills derive from it): exactly the object types found over 64 layouts."""
+    from envs.maze import constants as C
+
+    env = M.make(name)
+    grid = np.asarray(env.reset_batch(jax.random.PRNGKey(3), 64).grid[..., 0])
+    found = {int(t) for t in np.unique(grid)} & {C.DOOR, C.KEY, C.BALL, C.BOX, C.GOAL, C.LAVA}
+    assert found == set(env.objects), (name, found, env.objects)

@@ -173,3 +173,28 @@ def test_critic_gate_turns_a_skill_its_critic_rules_out_into_a_one_step_no_op():
         states, goto_door, z)
     assert not bool(blocked.ran.any()) and np.asarray(blocked.steps).tolist() == [1, 1, 1, 1]
     np.testing.assert_array_equal(np.asarray(blocked.state.agent_pos), np.asarray(states.agent_pos))
+
+
+def test_eps_greedy_picks_only_allowed_skills_and_all_allowed_draws_what_no_mask_draws():
+    from vfs_jax.rl.ddqn import eps_greedy
+    from vfs_jax.skills import available
+    from envs.maze import constants as C
+
+    lib = default_library()
+    allowed = np.asarray(available(lib, M.make("MultiRoom-N4-S5").objects))
+    names = [s.name for s, ok in zip(lib, allowed, strict=True) if ok]
+    assert names == ["GoTo(door)", "GoTo(goal)", "OpenDoor", "UnlockDoor"]
+    assert sum(available(lib, (C.DOOR, C.KEY, C.BALL))) == 9  # KeyCorridor: no box, no goal
+    cfg = DDQNConfig()
+    k1, k2 = jax.random.split(jax.random.PRNGKey(0))
+    q = jax.random.normal(jax.random.PRNGKey(1), (512, len(lib)))
+    q = q.at[:, 2].set(10.0)  # GoTo(box), not a MultiRoom skill, is the greedy choice
+    for eps in (0.0, 0.3, 1.0):
+        a = np.asarray(eps_greedy(k1, k2, q, None, eps, cfg, allowed))
+        assert allowed[a].all()
+        every = eps_greedy(k1, k2, q, None, eps, cfg, np.ones(len(lib), bool))
+        np.testing.assert_array_equal(every, eps_greedy(k1, k2, q, None, eps, cfg))
+    a = np.asarray(eps_greedy(k1, k2, q, None, 1.0, cfg, allowed))
+    assert set(a.tolist()) == set(np.flatnonzero(allowed).tolist())  # random picks cover the allowed skills
+    greedy = np.asarray(eps_greedy(k1, k2, q, None, 0.0, cfg, allowed))
+    np.testing.assert_array_equal(greedy, np.argmax(np.where(allowed, q, -np.inf), -1))

@@ -166,11 +166,18 @@ def greedy(q, z, cfg: DDQNConfig):
     return jnp.argmax(q, axis=-1).astype(jnp.int32)
 
 
-def eps_greedy(k_explore, k_random, q, z, eps, cfg: DDQNConfig):
-    """int32[n]: a uniformly random skill with probability eps, else the greedy one (training and evaluation)."""
+def eps_greedy(k_explore, k_random, q, z, eps, cfg: DDQNConfig, allowed=None):
+    """int32[n]: a uniformly random skill with probability eps, else the greedy one (training and evaluation).
+    `allowed` (bool[k], may be traced): pick only among these skills, greedy and random alike (the zero-shot
+    protocol's ignored skills); all True draws exactly what no mask draws."""
     n, k = q.shape
     explore = jax.random.uniform(k_explore, (n,)) < eps
-    return jnp.where(explore, jax.random.randint(k_random, (n,), 0, k), greedy(q, z, cfg))
+    if allowed is None:
+        return jnp.where(explore, jax.random.randint(k_random, (n,), 0, k), greedy(q, z, cfg))
+    allowed = jnp.asarray(allowed, bool)
+    rand = jnp.where(jnp.all(allowed), jax.random.randint(k_random, (n,), 0, k),
+                     jax.random.categorical(k_random, jnp.where(allowed, 0.0, -jnp.inf), shape=(n,)))
+    return jnp.where(explore, rand, greedy(jnp.where(allowed, q, -jnp.inf), z, cfg)).astype(jnp.int32)
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,12 @@ from envs.maze.bfs import optimal_steps
 from vfs_jax.rl.ddqn import Trainer, eps_greedy
 
 
-def episodes(tr: Trainer, params, layouts, key, eps, cap=None):
+def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None):
     """Run one episode from each layout (batched `State`) with epsilon-greedy Q(Z, .): success, low-level
     steps and skills used, each [N]. An episode ends as the env ends it (terminated or max_steps), or after
     `cap` decisions (may be traced; default max_steps, which no episode can exceed: every skill costs at
-    least one low-level step)."""
+    least one low-level step). `allowed` (bool[k], may be traced): the skills the policy picks among
+    (`vfs_jax.skills.available`: a zero-shot target's own skills); default all."""
     n = layouts.agent_dir.shape[0]
     cap = tr.env.max_steps if cap is None else cap
 
@@ -27,7 +28,7 @@ def episodes(tr: Trainer, params, layouts, key, eps, cap=None):
         states, done, success, steps, skills, key, t = c
         key, k1, k2 = jax.random.split(key, 3)
         q, z = tr.act(params, states)
-        res = tr.execute_batch(states, eps_greedy(k1, k2, q, z, eps, tr.cfg), z)
+        res = tr.execute_batch(states, eps_greedy(k1, k2, q, z, eps, tr.cfg, allowed), z)
         live = ~done
         states = jax.tree.map(lambda new, old: jnp.where(live.reshape((n,) + (1,) * (new.ndim - 1)), new, old),
                               res.state, states)

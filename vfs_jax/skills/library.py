@@ -67,3 +67,11 @@ def index(library: tuple[Skill, ...], name: str) -> int:
     if name not in names:
         raise ValueError(f"no skill {name!r}; the library has {names}")
     return names.index(name)
+
+
+def available(library: tuple[Skill, ...], objects) -> tuple[bool, ...]:
+    """Which skills a task offers: those whose object its generator can place (`Env.objects`). The
+    paper's zero-shot protocol (§5.2) ignores the others ("the skills available in MultiRoom are a
+    subset of those in KeyCorridor, we ignore any invalid actions")."""
+    objects = set(int(o) for o in objects)
+    return tuple(int(s.obj) in objects for s in library)
