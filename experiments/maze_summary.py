@@ -98,8 +98,9 @@ def summary_md(rows: dict, paper_tables: dict) -> str:
         if not body:
             out.append("| (no rows run yet) |" + " |" * len(cols) + "\n")
         if kind == "table2":
-            out.append("\nThe policy picks only among the target's own skills, as in the paper (\"we ignore any invalid "
-                       "actions\"); + marks a row measured before that protocol, with all 13 skills selectable.\n")
+            out.append("\nThe policy picks only among the target's own skills, as in the paper (\"we ignore any "
+                       "invalid actions\"); + marks a row measured before that protocol, with all 13 skills "
+                       "selectable.\n")
     out.append("\n## Sweeps\n\nEvery row gets the same vmapped sweep (its preset's configs); the validation success of "
                "each config (validation layouts, never the test ones) and the one reported (*).\n\n"
                "| row | task | configs (lr, gamma, eps decay, target period): validation success |\n|---|---|---|\n")

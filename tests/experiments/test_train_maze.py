@@ -89,6 +89,7 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()}}
     md2 = table2_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True},
                     {"MultiRoom-N4-S5": new, "MultiRoom-N10-S4": row}, ("KeyCorridorGoal-S6R3",), T.PAPER)
-    mr4, mr10 = (next(x for x in md2.splitlines() if x.startswith(f"| {t} ")) for t in ("MultiRoom-N4-S5", "MultiRoom-N10-S4"))
+    line = lambda t: next(x for x in md2.splitlines() if x.startswith(f"| {t} "))
+    mr4, mr10 = line("MultiRoom-N4-S5"), line("MultiRoom-N10-S4")
     assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4
     assert "not measured (an earlier run)" in mr10 and "| 1.00 [0.90, 1.00] |" in mr10  # an old row: all 13 skills

@@ -16,7 +16,6 @@ from experiments import train_maze as T
 from experiments import train_repr as R
 from experiments.maze_reprs import BASELINES, PAPER_NAMES
 
-
 CI_E2E = ("cpc", "curl")
 
 

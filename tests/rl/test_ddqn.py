@@ -176,9 +176,9 @@ def test_critic_gate_turns_a_skill_its_critic_rules_out_into_a_one_step_no_op():
 
 
 def test_eps_greedy_picks_only_allowed_skills_and_all_allowed_draws_what_no_mask_draws():
+    from envs.maze import constants as C
     from vfs_jax.rl.ddqn import eps_greedy
     from vfs_jax.skills import available
-    from envs.maze import constants as C
 
     lib = default_library()
     allowed = np.asarray(available(lib, M.make("MultiRoom-N4-S5").objects))
