@@ -221,7 +221,12 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
     if not f.exists():
         return {}, {}, {}, {}
     old = json.loads(f.read_text())
-    default = {"repr": "vfs", "repr_dim": 13}  # tables written before a key existed hold its default
+    # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
+    # (layouts x seeds) tells them
+    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False}
+    if "seeds" not in old and meta.get("layouts"):
+        n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
+        default["seeds"] = None if n is None else n // meta["layouts"]
     if any(old.get(k, default.get(k)) != meta.get(k, default.get(k)) for k in MERGE_KEYS):
         return {}, {}, {}, {}
     keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}

@@ -361,7 +361,7 @@ def main(argv=None):
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
           file=sys.stderr)
 
-    meta["seeds"] = preset.seeds
+    meta.update(seeds=preset.seeds, layouts=preset.layouts)
     table1, table2, sweep_log, curves = earlier_rows(results, meta, tasks)
     trained = {}
     for task in tasks:

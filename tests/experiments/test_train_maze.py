@@ -81,6 +81,12 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     assert list(t2) == ["MultiRoom-N4-S5"]  # its source is not retrained by this call
     assert T.earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
     assert T.earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
+    # a table from before the "seeds" and "critic_gate" keys: its seeds are its rows' episodes / layouts
+    legacy = {k: v for k, v in meta.items() if k not in ("seeds", "critic_gate")}
+    write_json(tmp_path / "table1.json", {**legacy, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
+    assert list(T.earlier_rows(tmp_path, {**now, "layouts": 20}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
+    assert T.earlier_rows(tmp_path, {**now, "seeds": 5, "layouts": 20}, ("MultiRoom-N6",))[0] == {}
+    write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
     md = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {**t1, "MultiRoom-N6": row},
                    T.PAPER, T.PAPER_COL)
     assert "Rows from earlier calls" in md and "MultiRoom-N2-S4: commit aaa" in md and "MultiRoom-N6:" not in md
