@@ -10,7 +10,6 @@
 """
 
 import argparse
-import dataclasses
 import json
 import pathlib
 import time
@@ -22,7 +21,6 @@ from experiments import runinfo
 from experiments import train_repr as TR
 from vfs_jax.repr import OracleCritics
 from vfs_jax.repr import baselines as B
-from vfs_jax.repr.encoders import Encoder
 from vfs_jax.repr.fit import OfflineConfig, OfflineFit
 from vfs_jax.vfs import SkillObs
 
@@ -36,9 +34,7 @@ def _grids(n: int, rng) -> SkillObs:
 def update_ms(method: str, features: int, updates: int = 20, n: int = 2048) -> float:
     rng = np.random.default_rng(0)
     data = {"obs": _grids(n, rng), "next": _grids(n, rng)}
-    obj = dataclasses.replace(B.make(method))
-    object.__setattr__(obj, "embed", Encoder(obj.dim, obj.size, features))
-    fit = OfflineFit(OfflineConfig(batch=128, updates_per_chunk=updates), obj)
+    fit = OfflineFit(OfflineConfig(batch=128, updates_per_chunk=updates), B.make(method, features=features))
     chunk = jax.jit(fit.chunk)
     fs, m = chunk(fit.init(jax.random.PRNGKey(0)), data)
     jax.block_until_ready(m)

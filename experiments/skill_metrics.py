@@ -49,20 +49,20 @@ def _bind(policy):
     return lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
 
 
-def measurer(policy, critics):
-    """The jitted `_measure` of a policy and critics, `fn(states) -> dict`: one compile serves the training
+def measurer(policy, critics, cparams):
+    """`fn(states) -> dict`: the jitted `_measure` of a policy and critics. One compile serves the training
     thresholds and the held-out evaluation (same batch shape), where two programs compiled ~90 s in a smoke run."""
     f = jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
-    return lambda cparams: (lambda s: f(getattr(policy, "params", ()), cparams, s))
+    return lambda s: f(getattr(policy, "params", ()), cparams, s)
 
 
 def training_thresholds(policy, critics, cparams, states, n: int = 2000, measure=None):
     """Per-skill (lo, hi) fitted on training states: the critics' values against the three-way labels
     of the returns of the skills' own policies (the data the critics learn from, not the oracle).
-    `measure`: a `measurer(policy, critics)` to share with `evaluate`."""
+    `measure`: a `measurer(policy, critics, cparams)` to share with `evaluate`."""
     n = min(n, int(jax.tree.leaves(states)[0].shape[0]))
     g = critics.gamma
-    r = _batched((measure or measurer(policy, critics))(cparams), states, n)
+    r = _batched(measure or measurer(policy, critics, cparams), states, n)
     exact = thresholds(g, int(max(s.tau for s in critics.library)))
     labels = np.asarray(classify(jnp.asarray(r["ret"]), *exact))
     return fit_thresholds(r["v_hat"], labels, exact)
@@ -77,7 +77,7 @@ def evaluate(p, policy, critics, cparams, key, lo=None, hi=None, measure=None) -
     st = filled(sampler, key)
     states, task = st.pool, np.asarray(st.pool_task)
     n = task.shape[0]
-    r = _batched((measure or measurer(policy, critics))(cparams), states, n)
+    r = _batched(measure or measurer(policy, critics, cparams), states, n)
     fitted = lo is not None
     if not fitted:
         lo, hi = critics.thresholds

@@ -158,7 +158,7 @@ def main(argv=None):
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, measurer, training_thresholds
 
-    measure = measurer(policy, ct.critics)
+    measure = measurer(policy, ct.critics, cs.params)
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
         save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)

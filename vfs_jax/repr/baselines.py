@@ -21,7 +21,7 @@ import optax
 
 from envs.maze import constants as C
 from vfs_jax.nets import N_TYPES
-from vfs_jax.repr.encoders import SIZE, Encoder, GridDecoder, padded
+from vfs_jax.repr.encoders import FEATURES, SIZE, Encoder, GridDecoder, padded
 from vfs_jax.vfs import SkillObs
 
 METHODS = ("ae", "cpc")
@@ -74,10 +74,11 @@ class _Objective:
 
     dim: int = 13
     size: int = SIZE
+    features: int = FEATURES  # the encoder's conv channels (`experiments.bench_repr` times several)
     embed: Encoder = field(init=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "embed", Encoder(self.dim, self.size))
+        object.__setattr__(self, "embed", Encoder(self.dim, self.size, self.features))
 
 
 @dataclass(frozen=True)
@@ -116,11 +117,11 @@ class CPC(_Objective):
         return loss, {"accuracy": acc}
 
 
-def make(method: str, dim: int = 13, size: int = SIZE):
+def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES):
     """The objective of a baseline by name; a ValueError names the allowed ones."""
     if method not in METHODS:
         raise ValueError(f"representation method must be one of {METHODS}, got {method!r}")
-    return {"ae": AE, "cpc": CPC}[method](dim, size)
+    return {"ae": AE, "cpc": CPC}[method](dim, size, features)
 
 
 INFO = "encoder.json"
