@@ -21,10 +21,22 @@ from vfs_jax.vfs import skill_obs
 BATCH = 250
 
 
+def own_skills(policy, library) -> tuple[int, ...]:
+    """The skill ids whose actions the policy chooses itself; the others run the oracle (a LearnedPolicy's
+    given skills), so their executions equal the oracle's and are not repeated."""
+    net = getattr(policy, "net", None)
+    return tuple(net.skills) if net is not None else tuple(range(len(library)))
+
+
 def _measure(policy, critics, cparams, states):
     lib = critics.library
-    ret, steps, succ = skill_returns(states, policy, lib, critics.gamma)
     oret, osteps, osucc = skill_returns(states, OraclePolicy(lib), lib, critics.gamma)
+    own = own_skills(policy, lib)
+    ret, steps, succ = oret, osteps, osucc
+    if own:
+        mine = skill_returns(states, policy, lib, critics.gamma, skills=own)
+        ret, steps, succ = (full.at[:, jnp.asarray(own)].set(m) for full, m in zip((oret, osteps, osucc), mine,
+                                                                                  strict=True))
     v_hat = critics(cparams, skill_obs(states))
     exact = jax.vmap(lambda s: exact_values(s, lib, critics.gamma))(states)
     labels = exact_labels(states, lib)

@@ -66,6 +66,13 @@ def yaw_quat(yaw: jax.Array) -> jax.Array:
     return jnp.stack([jnp.cos(yaw / 2), jnp.zeros_like(yaw), jnp.zeros_like(yaw), jnp.sin(yaw / 2)], -1)
 
 
+def positions(phys: core.Physics, data):
+    """The positions a fresh state needs (bodies, geoms, sites, the camera) without `mjx.forward`'s
+    dynamics, which compile ~4x slower and which every step recomputes (the C path reads only qpos, qvel,
+    ctrl; MJX's step begins with forward): MJX steps and camera images are bit-identical either way."""
+    return mjx.camlight(phys.mx, mjx.com_pos(phys.mx, mjx.kinematics(phys.mx, data)))
+
+
 def initial_state(phys: core.Physics, key: jax.Array, n_on_table: int, arm_noise: float = 0.0) -> core.State:
     """A fresh scene: `n_on_table` random objects (plus all distractors) at random poses, arm at HOME."""
     k_sub, k_xy, k_yaw, k_arm = jax.random.split(key, 4)
@@ -83,6 +90,6 @@ def initial_state(phys: core.Physics, key: jax.Array, n_on_table: int, arm_noise
     qpos = jnp.asarray(phys.model.qpos0, jnp.float32).at[: arm.N_JOINTS].set(q_arm)
     qpos = qpos.at[free].set(jnp.concatenate([pos, quat], -1))
     data = mjx.make_data(phys.mx).replace(qpos=qpos, ctrl=q_arm)
-    data = mjx.forward(phys.mx, data)
+    data = positions(phys, data)
     weld = jnp.asarray(phys.model.eq_data, jnp.float32)
     return core.State(data=data, weld=weld, present=present, held=jnp.int32(-1), steps=jnp.int32(0))

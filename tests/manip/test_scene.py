@@ -91,6 +91,17 @@ def test_reset_layouts_are_valid():
     assert (present.sum(1) == 5).all() and (present.mean(0) > 0.35).all() and (present.mean(0) < 0.65).all()
 
 
+def test_reset_positions_are_c_mujocos(env):
+    """A fresh state carries what `mj_forward` computes for the positions the skills, the camera and the
+    state vector read (`layout.positions`: kinematics, com and camera, not the dynamics)."""
+    state = jax.jit(env.reset)(jax.random.PRNGKey(5))
+    _, d = reference.to_mujoco(env.physics, state)
+    for f in ("xpos", "xquat", "xmat", "geom_xpos", "geom_xmat", "site_xpos", "cam_xpos", "cam_xmat", "subtree_com"):
+        ours, theirs = np.asarray(getattr(state.data, f)), getattr(d, f)
+        np.testing.assert_allclose(ours.reshape(theirs.shape), theirs, atol=1e-5, err_msg=f)
+    assert np.abs(d.cam_xpos).max() > 0.1  # the camera is placed, not left at the origin
+
+
 def test_mjx_trajectory_matches_c_mujoco(env):
     """Same model, same start, same joint targets: MJX (float32) follows C MuJoCo within tolerance."""
     state = jax.jit(env.reset)(jax.random.PRNGKey(3))

@@ -35,9 +35,12 @@ def test_thresholds_separate_the_exact_classes():
 
 def test_oracle_returns_are_the_exact_values():
     s = _states(16)
-    ret, _, _ = skill_returns(s, OraclePolicy(LIB), LIB, 0.99)
+    ret, steps, _ = skill_returns(s, OraclePolicy(LIB), LIB, 0.99)
     exact = jax.vmap(lambda x: exact_values(x, LIB))(s)
     np.testing.assert_allclose(np.asarray(ret), np.asarray(exact), atol=1e-6)
+    some, some_steps, _ = skill_returns(s, OraclePolicy(LIB), LIB, 0.99, skills=(7, 2))  # a subset, in its order
+    np.testing.assert_array_equal(np.asarray(some), np.asarray(ret)[:, [7, 2]])
+    np.testing.assert_array_equal(np.asarray(some_steps), np.asarray(steps)[:, [7, 2]])
 
 
 def test_embed_interface_and_leading_dims():

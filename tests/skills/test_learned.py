@@ -11,6 +11,7 @@ import envs.maze as M
 from envs.maze import constants as C
 from envs.maze.grid import front_cells
 from vfs_jax.nets import NAV_ACTIONS, agent_pose, blank_agent, pad_grid, value_iteration
+from vfs_jax.rl.policy_eval import skill_returns
 from vfs_jax.skills import OraclePolicy, default_library, oracle
 from vfs_jax.skills.executor import execute
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
@@ -82,10 +83,20 @@ def test_learned_policy_gates_and_branches():
         a = execute(ENV, s, i, pol, LIB)
         b = jax.jit(lambda o: execute(ENV, s, o, pol, LIB))(jnp.int32(i))
         assert int(a.steps) == int(b.steps) and bool(a.success) == bool(b.success)
-    # the given skills are the oracle's
-    for i in (11,):
-        a, o = execute(ENV, s, i, pol, LIB), execute(ENV, s, i, OraclePolicy(LIB), LIB)
-        assert int(a.steps) == int(o.steps) and bool(a.success) == bool(o.success)
+    # the given skills are the oracle's, so the held-out measurement runs only the learned ones
+    # (`skill_metrics.own_skills`) and reads the given ones off the oracle's executions
+    from experiments.skill_metrics import own_skills
+
+    assert own_skills(pol, LIB) == net.skills and own_skills(OraclePolicy(LIB), LIB) == tuple(range(len(LIB)))
+    states = filled(StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=32, size=7),
+                    jax.random.PRNGKey(4)).pool
+    given = (5, 8, 11, 12)  # one given skill of each kind (pickup, drop, open, unlock)
+    assert not set(given) & set(net.skills)
+    mine = jax.jit(lambda st: skill_returns(st, pol, LIB, 0.99, skills=given))(states)
+    theirs = jax.jit(lambda st: skill_returns(st, OraclePolicy(LIB), LIB, 0.99, skills=given))(states)
+    for a, o in zip(mine, theirs, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(o))
+    assert np.asarray(theirs[2]).any()  # some given skill succeeds from these states: not a vacuous match
 
 
 def test_trace_matches_the_execution():

@@ -26,14 +26,15 @@ from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
 from vfs_jax.vfs import skill_obs
 
 
-def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bool = False):
+def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bool = False, skills=None):
     """(returns, steps, success), each [n, k]: every skill executed from every state of a batch (the
     episode budget reset, so only tau limits a skill). `trace=True` adds the executions' per-step
     records, each [n, k, tau] (`execute(..., trace=True)`) and `already` [n, k]; `poses=True` (without
-    trace) adds int32[n, k, 3], the agent's final (x, y, dir)."""
+    trace) adds int32[n, k, 3], the agent's final (x, y, dir). `skills`: only these skill ids (k of
+    them, in this order; default all of the library's)."""
     rets, steps, succ, recs, already, final = [], [], [], [], [], []
     mode = "scan" if trace else "while"
-    for i in range(len(library)):  # concrete ids: a mixed policy traces only skill i's branch
+    for i in range(len(library)) if skills is None else skills:  # concrete ids: a mixed policy traces only i's branch
         run = lambda s: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, policy, library, mode, trace)
         out = jax.vmap(run)(states)
         res, rec = out if trace else (out, None)
