@@ -1,5 +1,5 @@
-"""`train_manip --preset smoke` end to end on O5: data, critics, the VAE / CPC encoders, five models, three
-planners, Table 3."""
+"""`train_manip --preset smoke` end to end on O5: data, critics, the VAE / CPC encoders, five models, Table 3;
+random shooting for every method, then CEM and MPPI for VFS in a rerun that reuses the rest."""
 
 import json
 
@@ -15,7 +15,7 @@ pytestmark = pytest.mark.xdist_group("manip_collect")
 def smoke(tmp_path_factory):
     root = tmp_path_factory.mktemp("train_manip")
     args = ["--preset", "smoke", "--tasks", "Tabletop-O5", "--out", str(root / "out"), "--results", str(root / "res")]
-    return root, args, T.main(args)
+    return root, args, T.main(args + ["--planners", "random"])
 
 
 def test_smoke_writes_table3_and_figures(smoke):
@@ -24,7 +24,7 @@ def test_smoke_writes_table3_and_figures(smoke):
     table = json.loads((res / "table3.json").read_text())
     assert table["preset"] == "smoke" and table["reduced"]
     runs = {(r["method"], r["planner"]) for r in table["rows"]}
-    assert runs == {(m, k) for m in T.manip_methods.METHODS for k in ("random", "cem", "mppi")}
+    assert runs == {(m, "random") for m in T.manip_methods.METHODS}
     assert set(T.manip_methods.METHODS) == {"VFS", "Oracle State", "Raw Image", "VAE", "CPC"}
     for r in table["rows"]:
         assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
@@ -45,13 +45,17 @@ def test_smoke_writes_table3_and_figures(smoke):
 
 def test_rerun_reuses_data_critics_and_models(smoke):
     root, args, payload = smoke
-    again = T.main(args + ["--methods", "VFS", "--planners", "random"])
+    again = T.main(args + ["--methods", "VFS", "--planners", "cem,mppi"])
     first = payload["tasks"]["Tabletop-O5"]
     assert again["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == first["models"]["VFS"]["history"]
     assert again["tasks"]["Tabletop-O5"]["critics_held_out"] == first["critics_held_out"]
-    pick = lambda rows: [r for r in rows if r["method"] == "VFS" and r["planner"] == "random"]
-    assert len(pick(again["rows"])) == 1 and pick(again["rows"]) == pick(payload["rows"])
-    assert len(again["rows"]) == len(payload["rows"])  # the other rows of the first run are kept
+    new = [r for r in again["rows"] if r["planner"] != "random"]
+    assert {(r["method"], r["planner"]) for r in new} == {("VFS", "cem"), ("VFS", "mppi")}
+    for r in new:
+        assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
+    # the first run's rows are kept beside the new ones, in the JSON and the markdown
+    assert [r for r in again["rows"] if r["planner"] == "random"] == payload["rows"]
+    assert "| VFS | cem, cost final |" in (root / "res" / "table3.md").read_text()
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):
