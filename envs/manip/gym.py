@@ -18,17 +18,26 @@ from envs.manip.skills import FAILURES, value
 HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}
 
 
+BACKENDS = ("c", "mjx")
+
+
 class ManipGymEnv(gymnasium.Env):
-    """One table-top task as a gymnasium env over skills: each `step` runs one MoveANearB skill (jitted
-    MJX), observations are numpy (`image` from the JAX camera, `state` the privileged vector). `horizon`
-    overrides the skill budget (default the paper's H). The first reset and step compile (~1 min on a
-    2-core CPU); later calls reuse the compiled functions."""
+    """One table-top task as a gymnasium env over skills: each `step` runs one MoveANearB skill, on C MuJoCo
+    (`backend="c"`, `cskill.CSkillStep`, the default on a CPU host) or as one jitted MJX call ("mjx", the
+    default on an accelerator; its first step compiles for ~1 min on a 2-core CPU). Observations are numpy
+    (`image` from the JAX camera, `state` the privileged vector). `horizon` overrides the skill budget
+    (default the paper's H)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
-    def __init__(self, name: str, render_mode: str | None = None, horizon: int | None = None):
+    def __init__(self, name: str, render_mode: str | None = None, horizon: int | None = None,
+                 backend: str | None = None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        backend = backend or ("c" if jax.default_backend() == "cpu" else "mjx")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
         self.task = make(name)
         self.render_mode = render_mode
         self.horizon = horizon or HORIZON[name]
@@ -49,10 +58,25 @@ class ManipGymEnv(gymnasium.Env):
             return state, obs(state), task.goal_reached(state, must), info
 
         self._reset = jax.jit(lambda k: (lambda t: (t, obs(t[0])))(task.sample_task(k)))
-        self._step = jax.jit(step)
+        self._step = jax.jit(step) if backend == "mjx" else self._c_step(obs)
         self._render = jax.jit(lambda state: task.render(state)[0])
         self._state = self._must = None
         self._t = 0
+
+    def _c_step(self, obs):
+        """`step(state, must, skill)` with the skill's physics on C MuJoCo (one thread) and the camera and
+        goal test jitted."""
+        from envs.manip.cskill import CSkillStep
+
+        cstep, task = CSkillStep(self.task, threads=1), self.task
+        after = jax.jit(lambda state, must: (obs(state), task.goal_reached(state, must)))
+
+        def step(state, must, skill):
+            end, info = cstep(jax.tree.map(lambda x: x[None], state), skill[None])
+            end, info = jax.tree.map(lambda x: x[0], (end, info))
+            return (end, *after(end, must), info)
+
+        return step
 
     def reset(self, *, seed: int | None = None, options=None):
         """A random scene and semantic goal -> (obs, {"goal": the goal in words})."""

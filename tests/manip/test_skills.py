@@ -141,6 +141,7 @@ def test_camera_sees_each_object_in_its_colour(env, batch):
 
 def test_gym_env_steps_one_skill():
     env = gymnasium.make("VFS/Tabletop-O5-v0")
+    assert env.unwrapped.backend == "c"  # C MuJoCo on a CPU host (its agreement with MJX: below)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs) and "~" in info["goal"]
     present = obs["state"][30:40] > 0.5
@@ -152,6 +153,23 @@ def test_gym_env_steps_one_skill():
     assert info["skill_value"] == pytest.approx(expected)
     with pytest.raises(ValueError, match="action must be an int"):
         env.step(90)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        gymnasium.make("VFS/Tabletop-O5-v0", backend="warp")
+
+
+@pytest.mark.slow
+def test_gym_env_backends_agree():
+    """The accelerator's backend (one jitted MJX skill; slow here: it compiles the whole skill) against C."""
+    out = {}
+    for backend in ("c", "mjx"):
+        env = gymnasium.make("VFS/Tabletop-O5-v0", backend=backend)
+        obs, _ = env.reset(seed=1)
+        a, b = np.nonzero(obs["state"][30:40] > 0.5)[0][:2]
+        out[backend] = env.step(manip.skill_index(int(a), int(b)))
+    (oc, rc, tc, _, ic), (om, rm, tm, _, im) = out["c"], out["mjx"]
+    assert ic == im and rc == rm and tc == tm
+    np.testing.assert_allclose(oc["state"][:50], om["state"][:50], atol=5e-3)  # objects, presence, cup
+    np.testing.assert_allclose(oc["state"][50:], om["state"][50:], atol=0.03)  # the arm back home: float32 drift
 
 
 @pytest.mark.slow
