@@ -2,6 +2,7 @@
 
 import json
 import pathlib
+import sys
 
 import numpy as np
 
@@ -213,13 +214,19 @@ def main(argv=None):
 MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "skills", "seeds")
 
 
-def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
-    """(table1, table2, sweeps, curves) rows that `results` already holds for tasks this call does not
-    train, when they come from the same kind of run (`MERGE_KEYS`): a call on a few tasks then adds its
-    rows to the table instead of replacing it. Each row keeps its own commit, date and command ("run")."""
+def _kind(table: dict, meta: dict, key: str, default: dict):
+    v = table.get(key, default.get(key))
+    if key == "skills" and v is not None:  # the same folder however it was spelled (relative, absolute)
+        v = str(pathlib.Path(v).resolve())
+    return v
+
+
+def other_kind(results: pathlib.Path, meta: dict) -> dict:
+    """{key: (the table's, this run's)} for the `MERGE_KEYS` where the tables in `results` come from another
+    kind of run than `meta` ({} when they are the same kind, or there are none)."""
     f = results / "table1.json"
     if not f.exists():
-        return {}, {}, {}, {}
+        return {}
     old = json.loads(f.read_text())
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
@@ -227,8 +234,33 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]
-    if any(old.get(k, default.get(k)) != meta.get(k, default.get(k)) for k in MERGE_KEYS):
+    pairs = {k: (_kind(old, meta, k, default), _kind(meta, meta, k, default)) for k in MERGE_KEYS}
+    return {k: v for k, v in pairs.items() if v[0] != v[1]}
+
+
+def set_aside(results: pathlib.Path) -> pathlib.Path:
+    """Move the finished tables of `results` (another kind of run's) into `results/replaced/<commit>-<i>/`,
+    so a run of a new kind never deletes them."""
+    old = json.loads((results / "table1.json").read_text())
+    i = 0
+    while (dest := results / "replaced" / f"{old.get('commit', 'unknown')}-{i}").exists():
+        i += 1
+    dest.mkdir(parents=True)
+    for f in results.iterdir():
+        if f.is_file():
+            f.rename(dest / f.name)
+    return dest
+
+
+def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, dict, dict]:
+    """(table1, table2, sweeps, curves) rows that `results` already holds for tasks this call does not
+    train, when they come from the same kind of run (`MERGE_KEYS`): a call on a few tasks then adds its
+    rows to the table instead of replacing it. Each row keeps its own commit, date and command ("run").
+    Tables of another kind are not merged; `write_outputs` sets them aside before writing."""
+    f = results / "table1.json"
+    if not f.exists() or other_kind(results, meta):
         return {}, {}, {}, {}
+    old = json.loads(f.read_text())
     keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
     run = {k: old.get(k) for k in ("commit", "date", "command")}
     t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
@@ -247,6 +279,10 @@ def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):
     from experiments.train_maze import PAPER, PAPER_COL
 
     results.mkdir(parents=True, exist_ok=True)
+    if not meta.get("partial") and (diff := other_kind(results, meta)):
+        dest = set_aside(results)
+        said = ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in diff.items())
+        print(f"{results} held the tables of another kind of run ({said}); moved them to {dest}", file=sys.stderr)
     write_json(results / "table1.json", {**meta, "rows": table1, "paper": PAPER["table1_success"],
                                          "paper_spl": PAPER["appendix_spl_and_combinations"]})
     write_json(results / "table2.json", {**meta, "source": preset.transfer[0] if preset.transfer else None,

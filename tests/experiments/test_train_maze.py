@@ -2,6 +2,7 @@
 folder of another config is refused; a damaged checkpoint gives a clear error and is left in place."""
 
 import json
+import pathlib
 
 import jax
 import numpy as np
@@ -65,7 +66,7 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
 
 
 def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_path):
-    from experiments.maze_tables import table1_md
+    from experiments.maze_tables import other_kind, table1_md
     from vfs_jax.run import write_json
 
     meta = {"preset": "cpu", "critics": "oracle", "policies": "oracle", "critic_gate": False, "skills": None,
@@ -81,6 +82,22 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     assert list(t2) == ["MultiRoom-N4-S5"]  # its source is not retrained by this call
     assert T.earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
     assert T.earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
+    # the skills folder is one folder however it is spelled
+    spelt = {**meta, "critics": "learned", "skills": "runs/skills/cpu"}
+    write_json(tmp_path / "table1.json", {**spelt, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
+    absolute = {**now, "critics": "learned", "skills": str(pathlib.Path("runs/skills/cpu").resolve())}
+    assert list(T.earlier_rows(tmp_path, absolute, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
+    assert set(other_kind(tmp_path, {**absolute, "skills": "runs/skills/full"})) == {"skills"}
+    # tables of another kind are set aside when the new ones are written, never deleted
+    from experiments.maze_tables import write_outputs
+
+    write_outputs(tmp_path, {**absolute, "seeds": 5, "partial": False, "backend": "cpu", "device_kind": "cpu",
+                             "reduced": True}, T.PRESETS["smoke"], {}, {}, {}, {})
+    kept = list((tmp_path / "replaced").iterdir())
+    assert len(kept) == 1 and json.loads((kept[0] / "table1.json").read_text())["rows"].keys() == {
+        "MultiRoom-N2-S4", "MultiRoom-N6"}
+    assert json.loads((tmp_path / "table1.json").read_text())["seeds"] == 5
+    write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
     # a table from before the "seeds" and "critic_gate" keys: its seeds are its rows' episodes / layouts
     legacy = {k: v for k, v in meta.items() if k not in ("seeds", "critic_gate")}
     write_json(tmp_path / "table1.json", {**legacy, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
