@@ -8,6 +8,9 @@ against the goal's x, and which one-step model predicts it:
   distance of the object positions to the goal state's.
 - **Raw Image**: x = the camera image pooled to 16x16 (RGB in [0, 1], depth in metres); cost: pixel MSE
   to the goal image. It is given the true "A and B on the table" mask, which favours the baseline.
+- **VFS exact** (an ablation, not in the default methods): x = the closed-form values from the privileged
+  state (`envs.manip.env.vector_values`), the Z that perfect critics would give; it separates the critics'
+  error from the model's and the planner's.
 - **VAE** / **CPC** (issue 17): x = a 100-d embedding of that pooled image (`vfs_jax.repr.image_baselines`,
   trained offline on the training shards' images), the VFS model over it, cost ||x - x_g||^2; given the
   true mask as Raw Image is.
@@ -22,12 +25,14 @@ import numpy as np
 
 from envs.manip import goals
 from envs.manip import skills as mskills
+from envs.manip.env import vector_values
 from vfs_jax.mb.model import ImageModel, VectorModel
 from vfs_jax.mb.planners import squared_distance
 from vfs_jax.repr.image_critics import CameraObs
 
 VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
 METHODS = ("VFS", "Oracle State", "Raw Image", "VAE", "CPC")
+ABLATIONS = ("VFS exact",)  # run only when named in --methods
 ENCODED = {"VAE": "vae", "CPC": "cpc"}  # methods over an offline image encoder -> its objective
 _A, _B = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(mskills.N_SKILLS)))
 
@@ -67,8 +72,8 @@ def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), im
          image_channels=(32, 64), image_hidden: int = 512, encoder=None) -> Method:
     """The method by name. VFS needs the critics and their params; VAE / CPC `encoder` = (ImageBaseline,
     its encoder params)."""
-    if name not in METHODS:
-        raise ValueError(f"unknown method {name!r}; allowed: {METHODS}")
+    if name not in METHODS + ABLATIONS:
+        raise ValueError(f"unknown method {name!r}; allowed: {METHODS + ABLATIONS}")
     if name in ENCODED:
         if encoder is None:
             raise ValueError(f"method {name} needs its trained image encoder (ImageBaseline, params)")
@@ -82,6 +87,9 @@ def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), im
         embed = jax.jit(lambda rgb, depth: critics(critic_params, CameraObs(rgb, depth)))
         return Method(name, VectorModel(critics.dim, mskills.N_SKILLS, hidden), squared_distance,
                       lambda rgb, depth, state: embed(rgb, depth), lambda x, state: x > VALID)
+    if name == "VFS exact":
+        return Method(name, VectorModel(mskills.N_SKILLS, mskills.N_SKILLS, hidden), squared_distance,
+                      lambda rgb, depth, state: vector_values(jnp.asarray(state)), lambda x, state: x > VALID)
     if name == "Oracle State":
         return Method(name, VectorModel(53, mskills.N_SKILLS, hidden), position_distance,
                       lambda rgb, depth, state: jnp.asarray(state), lambda x, state: present_mask(state))

@@ -1,7 +1,8 @@
 """`make train-manip`: VFS-MB end to end on the table top (paper §6, App. A.2, Table 3).
 
     python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
-        [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--out DIR] [--results DIR]
+        [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--data DIR] [--out DIR]
+        [--results DIR]
 
 Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
 (or reuses them, `train_manip_critics`) and the VAE / CPC image encoders (100-d, issue 17), trains one
@@ -218,6 +219,9 @@ def main(argv=None):
                     help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices the mjx backend splits the evaluation episodes over (default: all)")
+    ap.add_argument("--data", default=None,
+                    help="one task's shard folder, used as it is (default data/manip/<task>/<preset>, collected or "
+                         "completed first)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None)
     a = ap.parse_args(argv)
@@ -231,13 +235,16 @@ def main(argv=None):
         if t not in manip.NAMES:
             ap.error(f"--tasks: unknown task {t!r}; allowed: {', '.join(manip.NAMES)}")
     for m in methods:
-        if m not in manip_methods.METHODS:
-            ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.METHODS)}")
+        if m not in manip_methods.METHODS + manip_methods.ABLATIONS:
+            ap.error(f"--methods: unknown method {m!r}; allowed: "
+                     f"{', '.join(manip_methods.METHODS + manip_methods.ABLATIONS)}")
     for k in planners:
         try:
             PlannerConfig(kind=k)
         except ValueError as e:
             ap.error(f"--planners: {e}")
+    if a.data is not None and len(tasks) != 1:
+        ap.error(f"--data names one task's shards; pass one --tasks, got {a.tasks!r}")
     default = f"runs/manip/{p.name}/results" if p.name == "smoke" else f"results/manip/{p.name}"
     results = pathlib.Path(a.results or default)
     t0 = time.perf_counter()
@@ -245,7 +252,7 @@ def main(argv=None):
     for task in tasks:
         out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
         cp = TC.PRESETS[p.name]
-        data = TC.ensure_data(task, p.name, out / "data" if p.name == "smoke" else None)
+        data = TC.ensure_data(task, p.name, a.data or (out / "data" if p.name == "smoke" else None))
         fitted, crit = (None, None, [], None, None, None), {"held_out": None, "bars_met": None}
         if "VFS" in methods:  # only VFS reads the critics
             fitted = TC.fit(cp, task, "image", data, out / "critics" / "image")

@@ -31,6 +31,19 @@ class Obs:
         return jnp.concatenate([pos.ravel(), self.present.astype(jnp.float32), held, self.tcp_pos])
 
 
+def vector_values(vec: jax.Array, gamma: float = skills.GAMMA) -> jax.Array:
+    """f32[..., 90]: the closed-form skill values (`skills.closed_form`) read off `Obs.vector`s (any leading
+    dims): what perfect critics would say, for the exact-values ablation of the planner."""
+    n = goals.N
+
+    def one(v):
+        held = jnp.where(v[4 * n: 5 * n].max() > 0.5, jnp.argmax(v[4 * n: 5 * n]), -1)
+        return skills.closed_form(v[: 3 * n].reshape(n, 3)[:, :2], v[3 * n: 4 * n] > 0.5, held, gamma)
+
+    flat = vec.reshape(-1, vec.shape[-1])
+    return jax.vmap(one)(flat).reshape(*vec.shape[:-1], skills.N_SKILLS)
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Static task options. Defaults are the paper's O5 task with no distractors."""

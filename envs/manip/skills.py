@@ -141,17 +141,25 @@ def control_actions(phys: core.Physics, state: core.State, a: jax.Array, b: jax.
 
 def relation_holds(phys: core.Physics, state: core.State) -> jax.Array:
     """bool[90]: for every skill, its relation already holds (A and B present, A near B, A not in the cup)."""
+    return _holds(core.object_pos(phys, state.data)[: core.N_OBJECTS, :2], state.present, state.held)
+
+
+def _holds(xy, present, held):
     a, b = skill_objects(jnp.arange(N_SKILLS))
-    near = goals.near_matrix(core.object_pos(phys, state.data)[: core.N_OBJECTS, :2], state.present)
-    return near[a, b] & (state.held != a)
+    return goals.near_matrix(xy, present)[a, b] & (held != a)
+
+
+def closed_form(xy: jax.Array, present: jax.Array, held: jax.Array, gamma: float = GAMMA) -> jax.Array:
+    """f32[90] from the task objects' xy f32[N, 2], presence bool[N] and the held object (-1: none): 1 where
+    the relation holds, gamma ** 14 where A and B are on the table, 0 where A or B is absent."""
+    a, b = skill_objects(jnp.arange(N_SKILLS))
+    both = present[a] & present[b]
+    return jnp.where(_holds(xy, present, held), 1.0, jnp.where(both, jnp.float32(gamma) ** CONTROL_STEPS, 0.0))
 
 
 def closed_form_values(phys: core.Physics, state: core.State, gamma: float = GAMMA) -> jax.Array:
-    """f32[90], the values without executing: 1 where the relation holds, gamma ** 14 where A and B are on
-    the table (the move is assumed to succeed), 0 where A or B is absent. Wrong only where a move fails."""
-    a, b = skill_objects(jnp.arange(N_SKILLS))
-    both = state.present[a] & state.present[b]
-    return jnp.where(relation_holds(phys, state), 1.0, jnp.where(both, jnp.float32(gamma) ** CONTROL_STEPS, 0.0))
+    """f32[90], the values without executing (`closed_form` of the state). Wrong only where a move fails."""
+    return closed_form(core.object_pos(phys, state.data)[: core.N_OBJECTS, :2], state.present, state.held, gamma)
 
 
 def value(info: SkillInfo, gamma: float = GAMMA) -> jax.Array:

@@ -45,12 +45,15 @@ def test_smoke_writes_table3_and_figures(smoke):
 
 def test_rerun_reuses_data_critics_and_models(smoke):
     root, args, payload = smoke
-    again = T.main(args + ["--methods", "VFS", "--planners", "cem,mppi"])
+    data = str(root / "out" / "Tabletop-O5" / "data")  # the first run's shards, named (--data)
+    again = T.main(args + ["--methods", "VFS,VFS exact", "--planners", "cem,mppi", "--data", data])
     first = payload["tasks"]["Tabletop-O5"]
     assert again["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == first["models"]["VFS"]["history"]
     assert again["tasks"]["Tabletop-O5"]["critics_held_out"] == first["critics_held_out"]
     new = [r for r in again["rows"] if r["planner"] != "random"]
-    assert {(r["method"], r["planner"]) for r in new} == {("VFS", "cem"), ("VFS", "mppi")}
+    assert {(r["method"], r["planner"]) for r in new} == {(m, k) for m in ("VFS", "VFS exact") for k in ("cem", "mppi")}
+    exact = again["tasks"]["Tabletop-O5"]["models"]["VFS exact"]  # the ablation: Z from the closed form
+    assert exact["history"][-1]["loss"] < exact["history"][0]["loss"] * 1.5
     for r in new:
         assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
     # the first run's rows are kept beside the new ones, in the JSON and the markdown
@@ -62,6 +65,9 @@ def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--methods", "PCA"])
     assert "allowed: VFS, Oracle State, Raw Image, VAE, CPC" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        T.main(["--preset", "smoke", "--data", "x", "--tasks", "Tabletop-O5,Tabletop-O10"])
+    assert "--data names one task's shards" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--planners", "greedy"])
     assert "PlannerConfig.kind" in capsys.readouterr().err

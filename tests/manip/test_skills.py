@@ -95,6 +95,24 @@ def test_a_held_relation_ends_at_once_as_a_success(env, batch, step):
     assert float(skills.closed_form_values(env.physics, gripping)[k]) == pytest.approx(skills.GAMMA ** 14)
 
 
+def test_values_read_off_the_state_vector_equal_the_closed_form(env, batch):
+    """`env.vector_values` (the exact-values ablation's Z) from `Obs.vector`, against `closed_form_values`
+    of the state, on the batch's start and end scenes and with an object in the cup."""
+    from envs.manip.env import vector_values
+
+    start, skill, end, _ = batch
+    a = skills.skill_objects(skill)[0]
+    gripping = end.replace(held=jnp.where(jnp.arange(BATCH) % 2 == 0, a, -1).astype(jnp.int32))
+    for states in (start, end, gripping):
+        vec = jax.vmap(lambda s: env.observe(s).vector())(states)
+        ours = np.asarray(vector_values(vec))
+        want = np.asarray(jax.vmap(lambda s: skills.closed_form_values(env.physics, s))(states))
+        np.testing.assert_array_equal(ours, want)
+        assert (want == 1.0).any() or states is start
+    two = np.asarray(vector_values(vec.reshape(2, BATCH // 2, -1)))  # leading dims
+    np.testing.assert_array_equal(two.reshape(BATCH, -1), ours)
+
+
 def test_same_seed_same_result(run_batch, batch):
     again = run_batch(jax.random.split(jax.random.PRNGKey(7), BATCH))
     for x, y in zip(jax.tree.leaves(batch), jax.tree.leaves(again), strict=True):
