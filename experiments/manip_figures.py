@@ -49,8 +49,15 @@ def table3_md(payload: dict) -> str:
     for task, info in payload["tasks"].items():
         reach = ", ".join(f"{k} {v['reached']}/{v['tried']}" for k, v in info["solver_reach"].items())
         lines.append(f"- {task}: H = {info['horizon']}, budget {info['budget']} skills, {info['episodes']} episodes; "
-                     f"scripted solver reached the goal scene for {reach} (evaluated only where it did).")
+                     f"scripted solver reached the goal scene for {reach} (evaluated only where it did)."
+                     + _trained_on(info))
     return "\n".join(lines) + "\n"
+
+
+def _trained_on(info) -> str:
+    """' Models trained on N transitions.' (the data a reduced run actually had), or '' for old tables."""
+    n = sorted({m.get("train_transitions") for m in info.get("models", {}).values()} - {None})
+    return f" Models trained on {' / '.join(f'{x:,}' for x in n)} transitions." if n else ""
 
 
 def value_trace(path, eps, episode: int, task: str) -> None:

@@ -38,6 +38,7 @@ def test_smoke_writes_table3_and_figures(smoke):
     md = (res / "table3.md").read_text()
     assert "SMOKE" in md and "| VFS | random, cost final |" in md
     assert "1.00" in md  # the paper's VFS O5 number beside ours
+    assert f"Models trained on {info['models']['VFS']['train_transitions']:,} transitions." in md
     for png in ("value_trace_Tabletop-O5.png", "tsne_Tabletop-O5.png"):
         assert (res / png).stat().st_size > 1000
     assert payload["rows"] == table["rows"]
