@@ -1,6 +1,7 @@
 """Table-top throughput: MJX physics steps/s and MoveANearB executions/s, and C MuJoCo on the CPU.
 
     python -m experiments.bench_manip --batches 1024,8192 --json docs/bench_manip_cpu.json
+    python -m experiments.bench_manip --task Tabletop-O5 --reset-batch 4 --batches "" --c-steps 1000  # reset compile
 
 MJX: `jit(vmap(...))` over `batch` scenes; physics = `--control-steps` control steps of 20 physics steps
 holding the arm's home targets (contacts on, all objects on the table); skills = reset + one random
@@ -52,6 +53,20 @@ def bench_skills(env, batch: int) -> dict:
             "compile_s": compile_s, "seconds": secs}
 
 
+def bench_reset(env, batch: int) -> list[dict]:
+    """Compile time and resets/s of `jit(vmap(env.reset))` (positions from `layout.positions`), beside the same
+    reset followed by `mjx.forward` (the dynamics the reset used to compute, session 16)."""
+    from mujoco import mjx
+
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    rows = []
+    for what, fn in (("reset", env.reset), ("reset_then_mjx_forward",
+                                            lambda k: mjx.forward(env.physics.mx, env.reset(k).data))):
+        compile_s, secs = _timed(jax.vmap(fn), keys)
+        rows.append({"what": what, "batch": batch, "compile_s": compile_s, "resets_per_s": batch / secs})
+    return rows
+
+
 def bench_c(env, steps: int) -> dict:
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     m, d = reference.to_mujoco(env.physics, state)
@@ -71,6 +86,7 @@ def main():
     p.add_argument("--skill-batches", default=None, help="batches for skill executions (default: --batches)")
     p.add_argument("--control-steps", type=int, default=2)
     p.add_argument("--c-steps", type=int, default=20000)
+    p.add_argument("--reset-batch", type=int, default=0, help="also time the reset's compile at this batch (0: no)")
     p.add_argument("--json", default=None)
     a = p.parse_args()
     env = manip.make(a.task)
@@ -81,6 +97,8 @@ def main():
         print(row, flush=True)
         runinfo.write_json(a.json, rows)
 
+    for row in bench_reset(env, a.reset_batch) if a.reset_batch else []:
+        emit(row)
     emit(bench_c(env, a.c_steps))
     for b in [int(x) for x in a.batches.split(",") if x]:
         emit(bench_physics(env, b, a.control_steps))
