@@ -33,6 +33,7 @@ from vfs_jax.repr.image_critics import CameraObs
 VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
 METHODS = ("VFS", "Oracle State", "Raw Image", "VAE", "CPC")
 ABLATIONS = ("VFS exact",)  # run only when named in --methods
+ALL = METHODS + ABLATIONS
 ENCODED = {"VAE": "vae", "CPC": "cpc"}  # methods over an offline image encoder -> its objective
 _A, _B = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(mskills.N_SKILLS)))
 
@@ -72,8 +73,8 @@ def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), im
          image_channels=(32, 64), image_hidden: int = 512, encoder=None) -> Method:
     """The method by name. VFS needs the critics and their params; VAE / CPC `encoder` = (ImageBaseline,
     its encoder params)."""
-    if name not in METHODS + ABLATIONS:
-        raise ValueError(f"unknown method {name!r}; allowed: {METHODS + ABLATIONS}")
+    if name not in ALL:
+        raise ValueError(f"unknown method {name!r}; allowed: {ALL}")
     if name in ENCODED:
         if encoder is None:
             raise ValueError(f"method {name} needs its trained image encoder (ImageBaseline, params)")

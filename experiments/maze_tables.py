@@ -214,7 +214,7 @@ def main(argv=None):
 MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "skills", "seeds")
 
 
-def _kind(table: dict, meta: dict, key: str, default: dict):
+def _kind(table: dict, key: str, default: dict):
     v = table.get(key, default.get(key))
     if key == "skills" and v is not None:  # the same folder however it was spelled (relative, absolute)
         v = str(pathlib.Path(v).resolve())
@@ -234,7 +234,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]
-    pairs = {k: (_kind(old, meta, k, default), _kind(meta, meta, k, default)) for k in MERGE_KEYS}
+    pairs = {k: (_kind(old, k, default), _kind(meta, k, default)) for k in MERGE_KEYS}
     return {k: v for k, v in pairs.items() if v[0] != v[1]}
 
 

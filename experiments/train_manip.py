@@ -235,9 +235,8 @@ def main(argv=None):
         if t not in manip.NAMES:
             ap.error(f"--tasks: unknown task {t!r}; allowed: {', '.join(manip.NAMES)}")
     for m in methods:
-        if m not in manip_methods.METHODS + manip_methods.ABLATIONS:
-            ap.error(f"--methods: unknown method {m!r}; allowed: "
-                     f"{', '.join(manip_methods.METHODS + manip_methods.ABLATIONS)}")
+        if m not in manip_methods.ALL:
+            ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.ALL)}")
     for k in planners:
         try:
             PlannerConfig(kind=k)
