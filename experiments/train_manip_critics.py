@@ -42,12 +42,17 @@ class Preset:
     hidden: int = 64
 
 
+def _preset(name, chunks, batch, updates, **kw):
+    """A preset whose step size decays (cosine) to zero over its `chunks` x `updates` updates: on the cpu
+    preset's 91k O5 transitions a constant 1e-3 plateaued with train error = held-out error (underfit)."""
+    return Preset(name, FitConfig(batch=batch, updates_per_chunk=updates, aux_weight=0.3, decay_steps=chunks * updates),
+                  chunks, **kw)
+
+
 PRESETS = {
-    "smoke": Preset("smoke", FitConfig(batch=8, updates_per_chunk=5, aux_weight=0.3), 2, channels=(8, 8), hidden=16),
-    "cpu": Preset("cpu", FitConfig(batch=64, updates_per_chunk=200, aux_weight=0.3), 50, channels=(16, 32, 32),
-                  hidden=64),
-    "full": Preset("full", FitConfig(batch=256, updates_per_chunk=500, aux_weight=0.3), 40, channels=(32, 64, 64),
-                   hidden=128),
+    "smoke": _preset("smoke", 2, 8, 5, channels=(8, 8), hidden=16),
+    "cpu": _preset("cpu", 50, 64, 200, channels=(16, 32, 32), hidden=64),
+    "full": _preset("full", 40, 256, 500, channels=(32, 64, 64), hidden=128),
 }
 
 

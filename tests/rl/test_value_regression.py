@@ -4,6 +4,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from vfs_jax.repr.image_critics import CameraObs, ImageCritics, StateCritics
 from vfs_jax.rl.value_regression import Dataset, FitConfig, ValueFit, predict, targets
@@ -65,6 +66,18 @@ def test_a_nan_target_is_reported_and_not_trained_on():
     assert int(ms["nan_step"]) == 0
     chex.assert_trees_all_close(out.params, fs.params)
 
+
+def test_decayed_step_size_stops_the_params_after_decay_steps_and_a_bad_value_is_refused():
+    data, _, _ = _state_data(n=16)
+    fit = ValueFit(FitConfig(batch=8, updates_per_chunk=5, decay_steps=5), StateCritics(hidden=(8,)))
+    fs = jax.jit(fit.init)(jax.random.PRNGKey(0))
+    chunk = jax.jit(fit.chunk)
+    moved, _ = chunk(fs, data)  # the first 5 updates move the params (lr 1e-3 -> 0 along a cosine)
+    assert not np.allclose(jax.tree.leaves(moved.params)[0], jax.tree.leaves(fs.params)[0])
+    after, _ = chunk(moved, data)  # past decay_steps the step size is zero
+    chex.assert_trees_all_close(after.params, moved.params)
+    with pytest.raises(ValueError, match="decay_steps"):
+        FitConfig(decay_steps=-1)
 
 
 def test_keypoint_supervision_is_a_finite_scalar_and_lowest_at_the_truth():

@@ -27,7 +27,7 @@ class OfflineFit:
     objective: object  # `vfs_jax.repr.baselines.AE` / `CPC`: init(key), loss(params, batch, key)
 
     def _tx(self):
-        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm)
+        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm, self.cfg.decay_steps)
 
     def init(self, key) -> FitState:
         return minibatch.init(self._tx(), self.objective.init, key)

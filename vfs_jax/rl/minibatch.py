@@ -18,8 +18,11 @@ class FitState:
     nan_step: jax.Array  # the first update skipped for a non-finite loss (-1: none)
 
 
-def adam(lr: float, max_grad_norm: float):
-    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
+def adam(lr: float, max_grad_norm: float, decay_steps: int = 0):
+    """Adam after global-norm clipping; with `decay_steps` > 0 the step size follows a cosine from `lr` to
+    zero over that many updates (then stays at zero), else it is constant."""
+    rate = optax.cosine_decay_schedule(lr, decay_steps) if decay_steps > 0 else lr
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(rate))
 
 
 def init(tx, init_params, key) -> FitState:

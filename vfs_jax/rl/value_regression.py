@@ -58,9 +58,12 @@ class FitConfig:
     lr: float = 1e-3
     max_grad_norm: float = 1.0
     aux_weight: float = 0.0  # weight of `critics.supervision(params, obs, aux)` (0: pure policy evaluation)
+    decay_steps: int = 0  # > 0: cosine decay of lr to zero over this many updates (`minibatch.adam`); 0: constant
 
     def __post_init__(self):
         checks.positive_ints(self, "batch", "updates_per_chunk")
+        if not isinstance(self.decay_steps, int) or self.decay_steps < 0:
+            raise ValueError(f"FitConfig.decay_steps must be an int >= 0 (0: constant lr), got {self.decay_steps!r}")
         if self.aux_weight < 0:
             raise ValueError(f"FitConfig.aux_weight must be >= 0, got {self.aux_weight}")
         if self.lr <= 0 or self.max_grad_norm <= 0:
@@ -73,7 +76,7 @@ class ValueFit:
     critics: object  # an Embed with `logits(params, obs)` (ImageCritics, StateCritics)
 
     def _tx(self):
-        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm)
+        return minibatch.adam(self.cfg.lr, self.cfg.max_grad_norm, self.cfg.decay_steps)
 
     def init(self, key) -> FitState:
         return minibatch.init(self._tx(), self.critics.init, key)
