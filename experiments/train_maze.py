@@ -297,6 +297,9 @@ def main(argv=None):
     ap.add_argument("--critic-gate", action="store_true",
                     help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
                          "no-op (DDQNConfig.critic_gate; for learned skills, which have no oracle initiation)")
+    ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
+                    help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
+                         "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
                          "(default: all)")
@@ -318,6 +321,13 @@ def main(argv=None):
         if a.seeds < 1:
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
+    if a.schedule:
+        try:
+            chunks, decay = (int(v) for v in a.schedule.split(":"))
+            assert chunks >= 1 and decay >= 1
+        except (ValueError, AssertionError):
+            raise SystemExit(f"--schedule must be CHUNKS:EPS_DECAY, two ints >= 1, got {a.schedule!r}") from None
+        preset = dataclasses.replace(preset, schedule=tuple((t, chunks, decay) for t in tasks))
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):

@@ -116,3 +116,11 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     mr4, mr10 = line("MultiRoom-N4-S5"), line("MultiRoom-N10-S4")
     assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4
     assert "not measured (an earlier run)" in mr10 and "| 1.00 [0.90, 1.00] |" in mr10  # an old row: all 13 skills
+
+
+@pytest.mark.parametrize("bad", ["20", "a:b", "0:100", "20:1000:3"])
+def test_a_bad_schedule_is_refused_before_any_work(bad, capsys):
+    from experiments import train_maze
+
+    with pytest.raises(SystemExit, match="--schedule must be CHUNKS:EPS_DECAY"):
+        train_maze.main(["--preset", "smoke", "--schedule", bad])
