@@ -11,6 +11,8 @@ against the goal's x, and which one-step model predicts it:
 - **VFS exact** (an ablation, not in the default methods): x = the closed-form values from the privileged
   state (`envs.manip.env.vector_values`), the Z that perfect critics would give; it separates the critics'
   error from the model's and the planner's.
+- **VFS gated** (an ablation): VFS with each value set to 0 where the critics' presence head reads A or B
+  off the table (`ImageCritics.gated`), the zero the skill semantics give absent pairs.
 - **VAE** / **CPC** (issue 17): x = a 100-d embedding of that pooled image (`vfs_jax.repr.image_baselines`,
   trained offline on the training shards' images), the VFS model over it, cost ||x - x_g||^2; given the
   true mask as Raw Image is.
@@ -32,8 +34,9 @@ from vfs_jax.repr.image_critics import CameraObs
 
 VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
 METHODS = ("VFS", "Oracle State", "Raw Image", "VAE", "CPC")
-ABLATIONS = ("VFS exact",)  # run only when named in --methods
+ABLATIONS = ("VFS exact", "VFS gated")  # run only when named in --methods
 ALL = METHODS + ABLATIONS
+READS_CRITICS = ("VFS", "VFS gated")  # the methods over the learned critics
 ENCODED = {"VAE": "vae", "CPC": "cpc"}  # methods over an offline image encoder -> its objective
 _A, _B = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(mskills.N_SKILLS)))
 
@@ -82,10 +85,11 @@ def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), im
         embed = jax.jit(lambda rgb, depth: obj.embed(ep, pool(rgb, depth, obj.size)))
         return Method(name, VectorModel(obj.dim, mskills.N_SKILLS, hidden), squared_distance,
                       lambda rgb, depth, state: embed(rgb, depth), lambda x, state: present_mask(state))
-    if name == "VFS":
+    if name in READS_CRITICS:
         if critics is None:
-            raise ValueError("method VFS needs the critics and their params")
-        embed = jax.jit(lambda rgb, depth: critics(critic_params, CameraObs(rgb, depth)))
+            raise ValueError(f"method {name} needs the critics and their params")
+        values = critics.gated if name == "VFS gated" else critics
+        embed = jax.jit(lambda rgb, depth: values(critic_params, CameraObs(rgb, depth)))
         return Method(name, VectorModel(critics.dim, mskills.N_SKILLS, hidden), squared_distance,
                       lambda rgb, depth, state: embed(rgb, depth), lambda x, state: x > VALID)
     if name == "VFS exact":

@@ -95,7 +95,7 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
     test = transitions(method, data, range(n_train, n))
     config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
               "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train,
-              "critics": critics_run if method.name == "VFS" else None}
+              "critics": critics_run if method.name in manip_methods.READS_CRITICS else None}
     if method.name in manip_methods.ENCODED:
         config["encoder"] = critics_run
     folder = method.name.replace(" ", "_")
@@ -253,7 +253,7 @@ def main(argv=None):
         cp = TC.PRESETS[p.name]
         data = TC.ensure_data(task, p.name, a.data or (out / "data" if p.name == "smoke" else None))
         fitted, crit = (None, None, [], None, None, None), {"held_out": None, "bars_met": None}
-        if "VFS" in methods:  # only VFS reads the critics
+        if set(methods) & set(manip_methods.READS_CRITICS):  # only VFS (and VFS gated) read the critics
             fitted = TC.fit(cp, task, "image", data, out / "critics" / "image")
             crit = TC.report(cp, task, "image", data, fitted, results / f"critics_{task}", "python -m experiments."
                              f"train_manip_critics --preset {p.name} --task {task} (inside train_manip)", t0)

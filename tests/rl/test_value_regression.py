@@ -57,6 +57,29 @@ def test_image_critics_shapes_and_range():
     assert bool(((v >= 0) & (v <= 1)).all())
 
 
+def test_gated_values_are_zero_exactly_where_the_presence_head_reads_a_or_b_absent():
+    from envs.manip import skills as mskills
+    from experiments import manip_methods
+
+    critics = ImageCritics(channels=(4, 8, 8), hidden=16)
+    params = critics.init(jax.random.PRNGKey(3))
+    rng = np.random.default_rng(0)
+    obs = CameraObs(jnp.asarray(rng.integers(0, 255, (6, 64, 64, 3)), jnp.uint8),
+                    jnp.asarray(rng.integers(500, 1500, (6, 64, 64)), jnp.uint16))
+    bias = params["params"]["present"]["bias"]  # shift presence so that both signs occur across objects
+    params["params"]["present"]["bias"] = bias - jnp.median(critics._apply(params, obs)[2])
+    _, _, present = critics._apply(params, obs)
+    on = np.asarray(present) > 0
+    assert on.any() and (~on).any()
+    a, b = (np.asarray(x) for x in mskills.skill_objects(jnp.arange(90)))  # the skills' own (A, B) order
+    want = np.asarray(critics(params, obs)) * (on[:, a] & on[:, b])
+    got = np.asarray(critics.gated(params, obs))
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=0)
+    assert (got[~(on[:, a] & on[:, b])] == 0).all()
+    method = manip_methods.make("VFS gated", critics, params)  # the ablation reads these values
+    np.testing.assert_allclose(np.asarray(method.features(obs.rgb, obs.depth, None)), got, rtol=1e-5, atol=1e-7)
+
+
 def test_a_nan_target_is_reported_and_not_trained_on():
     data, _, _ = _state_data(n=16)
     data = data.replace(target=data.target.at[:].set(jnp.nan))

@@ -174,6 +174,17 @@ class ImageCritics:
     def __call__(self, params, obs: CameraObs) -> jax.Array:
         return jax.nn.sigmoid(self.logits(params, obs))
 
+    def gated(self, params, obs: CameraObs) -> jax.Array:
+        """The values with the skill semantics' zero imposed: V_ab = 0 exactly where the presence head
+        (keypoint head only) reads A or B off the table (logit < 0), the values elsewhere. Training is
+        unchanged; this is a read-out (the `VFS gated` ablation of `experiments.manip_methods`)."""
+        if self.head != "keypoints":
+            raise ValueError("ImageCritics.gated needs head='keypoints' (its presence head)")
+        logit, _, present = self._apply(params, obs)
+        a, b = _pairs(present.shape[-1])
+        on = present > 0
+        return jax.nn.sigmoid(logit) * (on[..., a] & on[..., b])
+
     aux_loss = staticmethod(zero_loss)
 
 
