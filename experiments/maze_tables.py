@@ -71,7 +71,15 @@ def vfs_label(meta) -> str:
 
 
 def row_note(meta) -> str:
-    """One sentence on what this row's DDQN read and where it came from."""
+    """One sentence on what this row's DDQN read and where it came from (and the action-mask ablation)."""
+    note = _row_note(meta)
+    if meta.get("action_mask"):
+        note += (" Ablation: the policy acts and bootstraps only over skills whose critic value is above its "
+                 "not-runnable threshold (`--action-mask`; the paper's Q-net sees no mask).")
+    return note
+
+
+def _row_note(meta) -> str:
     rep, label = _repr(meta), vfs_label(meta)
     if label == "oracle VFS":
         return "This row is the oracle VFS: exact critics, oracle skill policies."
@@ -211,7 +219,7 @@ def main(argv=None):
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
 
 
-MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "skills", "seeds")
+MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "skills", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -230,7 +238,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     old = json.loads(f.read_text())
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
-    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False}
+    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]

@@ -167,7 +167,7 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             policy = sk.policy
     embed, eparams = rep.build(embed, eparams, repr_dir)
     gate_lo = None
-    if cfg.critic_gate:  # the learned critics' fitted thresholds; exact values: runnable or achieved iff V > 0
+    if cfg.critic_gate or cfg.action_mask:  # the learned critics' fitted thresholds; exact values: V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
     split = mesh is not None and mesh.shape[shard.ENVS] > 1
     trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None)
@@ -297,6 +297,9 @@ def main(argv=None):
     ap.add_argument("--critic-gate", action="store_true",
                     help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
                          "no-op (DDQNConfig.critic_gate; for learned skills, which have no oracle initiation)")
+    ap.add_argument("--action-mask", action="store_true",
+                    help="ablation: the policy acts and bootstraps only over skills whose critic value is above its "
+                         "not-runnable threshold (the paper's Q-net sees no mask)")
     ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
                     help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
                          "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
@@ -330,13 +333,17 @@ def main(argv=None):
         preset = dataclasses.replace(preset, schedule=tuple((t, chunks, decay) for t in tasks))
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
+    if a.action_mask:
+        if not rep.with_z or rep.online:
+            raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
     if rep.online and a.critic_gate:
         raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
                          "for an encoder trained with the DDQN")
-    sub = rep.sub(a.critics, a.policies)
+    sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "") if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
@@ -364,7 +371,7 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
             "repr_dir": repr_dir or None,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"

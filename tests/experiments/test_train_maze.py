@@ -82,6 +82,8 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     assert list(t2) == ["MultiRoom-N4-S5"]  # its source is not retrained by this call
     assert T.earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
     assert T.earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
+    assert T.earlier_rows(tmp_path, {**now, "action_mask": True}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # ablation
+    assert list(T.earlier_rows(tmp_path, {**now, "action_mask": False}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
     # the skills folder is one folder however it is spelled
     spelt = {**meta, "critics": "learned", "skills": "runs/skills/cpu"}
     write_json(tmp_path / "table1.json", {**spelt, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
@@ -124,3 +126,14 @@ def test_a_bad_schedule_is_refused_before_any_work(bad, capsys):
 
     with pytest.raises(SystemExit, match="--schedule must be CHUNKS:EPS_DECAY"):
         train_maze.main(["--preset", "smoke", "--schedule", bad])
+
+
+def test_action_mask_ablation_is_labelled_and_refused_without_z():
+    from experiments import maze_summary
+    from experiments.maze_tables import row_note
+
+    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "action_mask": True}
+    assert "Ablation: the policy acts" in row_note(meta) and "Ablation" not in row_note({**meta, "action_mask": False})
+    assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, ablation: action mask)"
+    with pytest.raises(SystemExit, match="--action-mask reads Z"):
+        T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])

@@ -190,11 +190,39 @@ def test_eps_greedy_picks_only_allowed_skills_and_all_allowed_draws_what_no_mask
     q = jax.random.normal(jax.random.PRNGKey(1), (512, len(lib)))
     q = q.at[:, 2].set(10.0)  # GoTo(box), not a MultiRoom skill, is the greedy choice
     for eps in (0.0, 0.3, 1.0):
-        a = np.asarray(eps_greedy(k1, k2, q, None, eps, cfg, allowed))
+        a = np.asarray(eps_greedy(k1, k2, q, eps, allowed))
         assert allowed[a].all()
-        every = eps_greedy(k1, k2, q, None, eps, cfg, np.ones(len(lib), bool))
-        np.testing.assert_array_equal(every, eps_greedy(k1, k2, q, None, eps, cfg))
-    a = np.asarray(eps_greedy(k1, k2, q, None, 1.0, cfg, allowed))
+        every = eps_greedy(k1, k2, q, eps, np.ones(len(lib), bool))
+        np.testing.assert_array_equal(every, eps_greedy(k1, k2, q, eps))
+    a = np.asarray(eps_greedy(k1, k2, q, 1.0, allowed))
     assert set(a.tolist()) == set(np.flatnonzero(allowed).tolist())  # random picks cover the allowed skills
-    greedy = np.asarray(eps_greedy(k1, k2, q, None, 0.0, cfg, allowed))
+    greedy = np.asarray(eps_greedy(k1, k2, q, 0.0, allowed))
     np.testing.assert_array_equal(greedy, np.argmax(np.where(allowed, q, -np.inf), -1))
+
+
+def test_action_mask_acts_and_bootstraps_only_over_skills_above_their_threshold():
+    env = M.make("MultiRoom-N2-S4")
+    embed = OracleCritics(LIB)
+    z = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(env.reset_batch(jax.random.PRNGKey(4),
+                                                                                                 64)))
+    off = Trainer(TINY, env, embed, OraclePolicy(LIB), LIB)
+    assert off.runnable(z) is None and off.runnable(z, np.ones(len(LIB), bool)).all()  # no ablation: no mask
+    cfg = dataclasses.replace(TINY, action_mask=True)
+    tr = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB)
+    mask = np.asarray(tr.runnable(z))
+    np.testing.assert_array_equal(mask, np.asarray(z) > 0)  # no thresholds: the paper's V_hat > 0
+    lo = tuple(0.5 if i % 2 else 0.0 for i in range(len(LIB)))
+    np.testing.assert_array_equal(np.asarray(Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo).runnable(z)),
+                                  np.asarray(z) > np.asarray(lo))
+    from vfs_jax.rl.ddqn import eps_greedy
+
+    q = jax.random.normal(jax.random.PRNGKey(1), z.shape) + 10.0 * (~mask)  # the masked-out skills look best
+    for eps in (0.0, 0.5, 1.0):
+        a = np.asarray(eps_greedy(*jax.random.split(jax.random.PRNGKey(2)), q, eps, tr.runnable(z)))
+        assert mask[np.arange(len(a)), a].all()  # greedy and random picks alike
+    none = np.zeros_like(mask)
+    a = np.asarray(eps_greedy(*jax.random.split(jax.random.PRNGKey(2)), q, 0.0, none))
+    np.testing.assert_array_equal(a, np.argmax(np.asarray(q), -1))  # a row with no runnable skill picks among all
+    hp = hparams(gamma=0.9)
+    ts, m = jax.jit(tr.chunk)(tr.init(jax.random.PRNGKey(0), hp), hp)  # the masked target trains
+    assert int(m["updates"]) > 0 and np.isfinite(float(m["loss"]))

@@ -56,7 +56,8 @@ class DDQNConfig:
     max_grad_norm: float = 10.0
     eps_start: float = 1.0
     eps_end: float = 0.05
-    action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat > 0
+    action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat above `Trainer.gate_lo`
+    # (0 without it): `Trainer.runnable`
     n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
     critic_gate: bool = False  # a skill whose V_hat <= its threshold `Trainer.gate_lo` is a one-step no-op
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
@@ -160,24 +161,20 @@ def epsilon(cfg: DDQNConfig, hp: HParams, it):
     return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
 
 
-def greedy(q, z, cfg: DDQNConfig):
-    if cfg.action_mask:
-        q = jnp.where(z > 0, q, -jnp.inf)
-    return jnp.argmax(q, axis=-1).astype(jnp.int32)
-
-
-def eps_greedy(k_explore, k_random, q, z, eps, cfg: DDQNConfig, allowed=None):
+def eps_greedy(k_explore, k_random, q, eps, allowed=None):
     """int32[n]: a uniformly random skill with probability eps, else the greedy one (training and evaluation).
-    `allowed` (bool[k], may be traced): pick only among these skills, greedy and random alike (the zero-shot
-    protocol's ignored skills); all True draws exactly what no mask draws."""
+    `allowed` (bool[k] or bool[n, k], may be traced): pick only among these skills, greedy and random alike
+    (the zero-shot protocol's ignored skills, the action-mask ablation); a row with none allowed picks among
+    all; all True draws exactly what no mask draws."""
     n, k = q.shape
     explore = jax.random.uniform(k_explore, (n,)) < eps
+    uniform = jax.random.randint(k_random, (n,), 0, k)
     if allowed is None:
-        return jnp.where(explore, jax.random.randint(k_random, (n,), 0, k), greedy(q, z, cfg))
-    allowed = jnp.asarray(allowed, bool)
-    rand = jnp.where(jnp.all(allowed), jax.random.randint(k_random, (n,), 0, k),
-                     jax.random.categorical(k_random, jnp.where(allowed, 0.0, -jnp.inf), shape=(n,)))
-    return jnp.where(explore, rand, greedy(jnp.where(allowed, q, -jnp.inf), z, cfg)).astype(jnp.int32)
+        return jnp.where(explore, uniform, jnp.argmax(q, axis=-1)).astype(jnp.int32)
+    allowed = jnp.broadcast_to(jnp.asarray(allowed, bool), q.shape)
+    allowed = allowed | ~allowed.any(-1, keepdims=True)
+    rand = jnp.where(allowed.all(-1), uniform, jax.random.categorical(k_random, jnp.where(allowed, 0.0, -jnp.inf)))
+    return jnp.where(explore, rand, jnp.argmax(jnp.where(allowed, q, -jnp.inf), axis=-1)).astype(jnp.int32)
 
 
 @dataclass(frozen=True)
@@ -188,7 +185,7 @@ class Trainer:
     policy: object
     library: tuple
     embed_params: object = ()
-    gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate)
+    gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate, action_mask)
     mesh: object = None  # a `vfs_jax.shard.mesh`: the env groups are split over its "envs" axis
     qnet: QNetwork = field(init=False)
     autoreset: AutoReset = field(init=False)
@@ -233,6 +230,15 @@ class Trainer:
         """The embedding is trained with the Q-network (Raw, VAE, CURL): its params are `params["repr"]`,
         the replay holds observations, and its `aux_loss` joins the TD loss."""
         return bool(getattr(self.embed, "online", False))
+
+    def runnable(self, z, allowed=None):
+        """bool[n, k] or None: the skills the policy may pick at Z = `z` [n, k], the action-mask ablation's
+        V_hat > `gate_lo` (0 without thresholds) when on, and'ed with `allowed` (bool[k]); None: all."""
+        if not self.cfg.action_mask:
+            return allowed
+        lo = jnp.zeros(z.shape[-1]) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
+        mask = z > lo
+        return mask if allowed is None else mask & jnp.asarray(allowed, bool)
 
     def _z(self, states):
         return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
@@ -299,7 +305,7 @@ class Trainer:
             disc = self._discount(batch["k"], gamma)
         q = self.q_values(params, batch["z"])
         q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
-        mask = batch["z2"] > 0 if c.action_mask else None
+        mask = self.runnable(batch["z2"])
         y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_values(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
         err = q_sa - jax.lax.stop_gradient(y)
@@ -337,7 +343,7 @@ class Trainer:
         x = self._x(states)
         q = self.q_values(ts.params, x)
         z = None if self.online else x
-        a = eps_greedy(k_eps, k_rand, q, z, epsilon(c, hp, ts.iters), c)
+        a = eps_greedy(k_eps, k_rand, q, epsilon(c, hp, ts.iters), self.runnable(z))
         res = self.execute_batch(states, a, z)
         new = self._groups({"z": x, "a": a, "r": res.reward, "z2": self._x(res.state), "term": res.terminated,
                             "trunc": res.truncated, "k": res.steps})

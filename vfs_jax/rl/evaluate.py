@@ -28,7 +28,7 @@ def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None):
         states, done, success, steps, skills, key, t = c
         key, k1, k2 = jax.random.split(key, 3)
         q, z = tr.act(params, states)
-        res = tr.execute_batch(states, eps_greedy(k1, k2, q, z, eps, tr.cfg, allowed), z)
+        res = tr.execute_batch(states, eps_greedy(k1, k2, q, eps, tr.runnable(z, allowed)), z)
         live = ~done
         states = jax.tree.map(lambda new, old: jnp.where(live.reshape((n,) + (1,) * (new.ndim - 1)), new, old),
                               res.state, states)
