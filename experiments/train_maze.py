@@ -371,7 +371,8 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask,
+            "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
             "repr_dir": repr_dir or None,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
