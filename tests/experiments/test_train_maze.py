@@ -62,7 +62,9 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     kc = cpu.for_task("KeyCorridor-S3R3")
     assert kc.chunks == 60 and all(c["eps_decay_iters"] == 6000 for c in kc.sweep)
     assert [dict(c, eps_decay_iters=0) for c in kc.sweep] == [dict(c, eps_decay_iters=0) for c in cpu.sweep]
-    assert cpu.for_task("MultiRoom-N6") is cpu and cpu.chunks == 20
+    mr6 = cpu.for_task("MultiRoom-N6")
+    assert mr6.chunks == 40 and all(c["eps_decay_iters"] == 4000 for c in mr6.sweep)
+    assert cpu.for_task("MultiRoom-N4-S5") is cpu and cpu.chunks == 20
 
 
 def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_path):
