@@ -42,6 +42,13 @@ def table3_md(payload: dict) -> str:
         ref = paper["rows"].get(method, [None] * len(cols))
         lines.append(f"| {method} | {planner}, cost {c_} | " + " | ".join(cells) + " | "
                      + " | ".join("-" if v is None else f"{v:.2f}" for v in ref) + " |")
+    runs = {}
+    for r in payload["rows"]:  # the calls behind the rows, when more than this one wrote them
+        if "run" in r:
+            runs.setdefault((r["run"]["command"], r["run"]["commit"], r["run"]["date"]), set()).add(r["method"])
+    if len(runs) > 1:
+        lines += ["", "Rows by the call that measured them (merged, same preset):"]
+        lines += [f"- {', '.join(sorted(m))}: `{c}`, commit {k}, {d}" for (c, k, d), m in runs.items()]
     lines += ["", "Paper rows not run here: " + ", ".join(k for k in paper["rows"]
                                                          if k not in {m for m, _, _ in keys}) + ".", "",
               "Cost `final` is the paper's ||x_H - x_g||^2; `sum` sums the score along the sequence (prefers "

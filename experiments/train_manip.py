@@ -224,7 +224,18 @@ def main(argv=None):
                          "completed first)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None)
+    ap.add_argument("--merge-from", default=None, metavar="DIR",
+                    help="only merge the Table 3 rows of DIR/table3.json (another call's --results, same preset) "
+                         "into --results, keeping each row's own command; nothing is trained or evaluated")
     a = ap.parse_args(argv)
+    if a.merge_from:
+        if not a.results:
+            ap.error("--merge-from needs --results (the folder to merge into)")
+        src = json.loads((pathlib.Path(a.merge_from) / "table3.json").read_text())
+        dst = pathlib.Path(a.results) / "table3.json"
+        if dst.exists() and json.loads(dst.read_text()).get("preset") != src.get("preset"):
+            ap.error(f"--merge-from: {dst} holds another preset's table than {a.merge_from} ({src.get('preset')})")
+        return write_table3(pathlib.Path(a.results), {**src, "rows": _tagged(src)})
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     backend = a.backend or ("c" if jax.default_backend() == "cpu" else "mjx")
     tasks, methods, planners, costs = (x.split(",") for x in (a.tasks, a.methods, a.planners, a.cost))
@@ -308,17 +319,31 @@ def main(argv=None):
                                                                  *(sys.argv[1:] if argv is None else argv)]),
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
                "paper": runinfo.paper_table("table3_manipulation_success")}
+    run = {k: payload[k] for k in ("command", "commit", "date")}
+    payload["rows"] = [{**r, "run": run} for r in rows]  # each row names the call that measured it
+    return write_table3(results, payload)
+
+
+def _tagged(table: dict) -> list:
+    """The table's rows, each naming the call that measured it (rows written before rows did: the table's)."""
+    return [{"run": {k: table[k] for k in ("command", "commit", "date")}, **r} for r in table["rows"]]
+
+
+def write_table3(results: pathlib.Path, payload: dict) -> dict:
+    """Write `results/table3.{json,md}`, keeping the rows of the table already there (same preset) that
+    `payload` does not redo (any task, method, planner, cost); the merged payload."""
     old = results / "table3.json"
-    if old.exists():  # keep an earlier run's rows that this run did not redo (any task, method, planner, cost)
+    if old.exists():
         prev = json.loads(old.read_text())
-        if prev.get("preset") == p.name:
+        if prev.get("preset") == payload["preset"]:
             key = lambda r: (r["task"], r["method"], r["planner"], r.get("cost", "final"))
-            ran = {key(r) for r in rows}
-            keep = [r for r in prev["rows"] if key(r) not in ran]
-            payload["rows"] = keep + rows
-            payload["tasks"] = {**prev["tasks"], **{t: {**prev["tasks"].get(t, {}), **v} for t, v in extra.items()}}
-            payload["earlier_runs"] = [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] \
-                if keep else []
+            ran = {key(r) for r in payload["rows"]}
+            keep = [r for r in _tagged(prev) if key(r) not in ran]
+            payload = {**payload, "rows": keep + _tagged(payload),
+                       "tasks": {**prev["tasks"], **{t: {**prev["tasks"].get(t, {}), **v}
+                                                     for t, v in payload["tasks"].items()}},
+                       "earlier_runs": [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] if keep else []}
+    results.mkdir(parents=True, exist_ok=True)
     write_json(old, payload)
     (results / "table3.md").write_text(manip_figures.table3_md(payload))
     print(f"-> {results}/table3.json, table3.md", file=sys.stderr)

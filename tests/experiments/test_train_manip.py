@@ -59,7 +59,10 @@ def test_rerun_reuses_data_critics_and_models(smoke):
         assert 0 <= r["success"] <= 1 and r["n"] == 3 and r["ci95"][0] <= r["success"] <= r["ci95"][1]
     # the first run's rows are kept beside the new ones, in the JSON and the markdown
     assert [r for r in again["rows"] if r["planner"] == "random"] == payload["rows"]
-    assert "| VFS | cem, cost final |" in (root / "res" / "table3.md").read_text()
+    md = (root / "res" / "table3.md").read_text()
+    assert "| VFS | cem, cost final |" in md
+    calls = {r["run"]["command"] for r in again["rows"]}  # every row names the call that measured it
+    assert len(calls) == 2 and "Rows by the call that measured them" in md
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):
@@ -81,3 +84,30 @@ def test_mjx_backend_runs_the_episode_as_one_jitted_scan(smoke):
     again = T.main(args + ["--methods", "Oracle State", "--planners", "random", "--backend", "mjx"])
     assert again["skills_backend"] == "mjx" and len(again["rows"]) == 1
     assert 0 <= again["rows"][0]["success"] <= 1
+
+
+def test_merge_from_keeps_each_row_with_its_own_call_and_refuses_another_preset(tmp_path):
+    from experiments import runinfo
+    from vfs_jax.run import write_json
+
+    def table(cmd, commit, methods, preset="cpu"):
+        rows = [{"task": "Tabletop-O5", "method": m, "planner": "cem", "cost": "sum", "success": 0.5, "n": 4,
+                 "ci95": [0.2, 0.8], "success_first20": 0.5} for m in methods]
+        return {"preset": preset, "command": cmd, "commit": commit, "date": "2026-12-17", "wall_s": 60.0,
+                "device_kind": "cpu", "backend": "cpu", "rows": rows, "tasks": {"Tabletop-O5": {
+                    "horizon": 7, "budget": 14, "episodes": 4, "solver_reach": {"pairs": {"reached": 4, "tried": 4}},
+                    "models": {"VFS": {"train_transitions": 64}}}},
+                "paper": runinfo.paper_table("table3_manipulation_success")}
+
+    write_json(tmp_path / "a" / "table3.json", table("python -m experiments.train_manip --a", "aaa",
+                                                     ["VFS", "Raw Image"]))
+    write_json(tmp_path / "b" / "table3.json", table("python -m experiments.train_manip --b", "bbb", ["VAE", "VFS"]))
+    out = T.main(["--merge-from", str(tmp_path / "b"), "--results", str(tmp_path / "a")])
+    by = {r["method"]: r["run"]["commit"] for r in out["rows"]}
+    assert by == {"Raw Image": "aaa", "VAE": "bbb", "VFS": "bbb"}  # b's VFS row replaces a's
+    md = (tmp_path / "a" / "table3.md").read_text()
+    assert "- Raw Image: `python -m experiments.train_manip --a`, commit aaa" in md and "VAE, VFS: `" in md
+    write_json(tmp_path / "c" / "table3.json", table("python -m experiments.train_manip --c", "ccc", ["VFS"], "full"))
+    with pytest.raises(SystemExit):
+        T.main(["--merge-from", str(tmp_path / "c"), "--results", str(tmp_path / "a")])
+    assert json.loads((tmp_path / "a" / "table3.json").read_text())["rows"] == out["rows"]  # left as it was
