@@ -49,8 +49,8 @@ def table3_md(payload: dict) -> str:
     if len(runs) > 1:
         lines += ["", "Rows by the call that measured them (merged, same preset):"]
         lines += [f"- {', '.join(sorted(m))}: `{c}`, commit {k}, {d}" for (c, k, d), m in runs.items()]
-    lines += ["", "Paper rows not run here: " + ", ".join(k for k in paper["rows"]
-                                                         if k not in {m for m, _, _ in keys}) + ".", "",
+    missing = [k for k in paper["rows"] if k not in {m for m, _, _ in keys}]
+    lines += ["", "Paper rows not run here: " + (", ".join(missing) if missing else "none") + ".", "",
               "Cost `final` is the paper's ||x_H - x_g||^2; `sum` sums the score along the sequence (prefers "
               "reaching the goal early). Oracle State scores object positions against the goal scene's.", ""]
     for task, info in payload["tasks"].items():
