@@ -81,10 +81,11 @@ _SWEEP = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period"
 # The 7x7 KeyCorridors need more exploration than 20 chunks with epsilon falling over 1,000 iterations give
 # (oracle VFS 0.07 on KeyCorridor-S3R3): with 60 chunks and epsilon over 6,000 iterations, 2 seeds of
 # lr 1e-3 / gamma 0.9 reached 1.00 by chunk 35 (`docs/BENCHMARKS.md`, session 11). They are cheap to train.
-# MultiRoom-N6 with learned skills: 20 chunks / 1,000 iterations left 2 of 4 runs stuck at 0 training success
-# (0.50 [0.35, 0.65]); 40 chunks with epsilon over 4,000 iterations took all 4 to 1.00 by chunk 16 (1.00, SPL
-# 0.99; results/maze/learned, session 17).
-_LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + (("MultiRoom-N6", 40, 4000),)
+# MultiRoom-N6 / N10-S4 with learned skills: 20 chunks / 1,000 iterations left 2 and 3 of 4 runs near 0 training
+# success (0.50 each); 40 chunks with epsilon over 4,000 iterations gave 1.00, SPL 0.99 / 0.98 (3 of 4 and 4 of 4
+# runs at 1.00 on MR10 / MR6; results/maze/learned, session 17).
+_LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
+    (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4"))
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {
