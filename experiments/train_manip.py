@@ -235,7 +235,7 @@ def main(argv=None):
         dst = pathlib.Path(a.results) / "table3.json"
         if dst.exists() and json.loads(dst.read_text()).get("preset") != src.get("preset"):
             ap.error(f"--merge-from: {dst} holds another preset's table than {a.merge_from} ({src.get('preset')})")
-        return write_table3(pathlib.Path(a.results), {**src, "rows": _tagged(src)})
+        return write_table3(pathlib.Path(a.results), src)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     backend = a.backend or ("c" if jax.default_backend() == "cpu" else "mjx")
     tasks, methods, planners, costs = (x.split(",") for x in (a.tasks, a.methods, a.planners, a.cost))
@@ -319,8 +319,6 @@ def main(argv=None):
                                                                  *(sys.argv[1:] if argv is None else argv)]),
                "wall_s": time.perf_counter() - t0, "rows": rows, "tasks": extra,
                "paper": runinfo.paper_table("table3_manipulation_success")}
-    run = {k: payload[k] for k in ("command", "commit", "date")}
-    payload["rows"] = [{**r, "run": run} for r in rows]  # each row names the call that measured it
     return write_table3(results, payload)
 
 
@@ -331,7 +329,9 @@ def _tagged(table: dict) -> list:
 
 def write_table3(results: pathlib.Path, payload: dict) -> dict:
     """Write `results/table3.{json,md}`, keeping the rows of the table already there (same preset) that
-    `payload` does not redo (any task, method, planner, cost); the merged payload."""
+    `payload` does not redo (any task, method, planner, cost); every row names the call that measured it.
+    The merged payload."""
+    payload = {**payload, "rows": _tagged(payload)}
     old = results / "table3.json"
     if old.exists():
         prev = json.loads(old.read_text())
@@ -339,7 +339,7 @@ def write_table3(results: pathlib.Path, payload: dict) -> dict:
             key = lambda r: (r["task"], r["method"], r["planner"], r.get("cost", "final"))
             ran = {key(r) for r in payload["rows"]}
             keep = [r for r in _tagged(prev) if key(r) not in ran]
-            payload = {**payload, "rows": keep + _tagged(payload),
+            payload = {**payload, "rows": keep + payload["rows"],
                        "tasks": {**prev["tasks"], **{t: {**prev["tasks"].get(t, {}), **v}
                                                      for t, v in payload["tasks"].items()}},
                        "earlier_runs": [{k: prev[k] for k in ("command", "commit", "date", "wall_s")}] if keep else []}

@@ -329,11 +329,10 @@ def main(argv=None):
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
     if a.schedule:
-        try:
-            chunks, decay = (int(v) for v in a.schedule.split(":"))
-            assert chunks >= 1 and decay >= 1
-        except (ValueError, AssertionError):
-            raise SystemExit(f"--schedule must be CHUNKS:EPS_DECAY, two ints >= 1, got {a.schedule!r}") from None
+        parts = a.schedule.split(":")
+        if len(parts) != 2 or not all(v.isdigit() and int(v) >= 1 for v in parts):
+            raise SystemExit(f"--schedule must be CHUNKS:EPS_DECAY, two ints >= 1, got {a.schedule!r}")
+        chunks, decay = (int(v) for v in parts)
         preset = dataclasses.replace(preset, schedule=tuple((t, chunks, decay) for t in tasks))
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))

@@ -236,9 +236,14 @@ class Trainer:
         V_hat > `gate_lo` (0 without thresholds) when on, and'ed with `allowed` (bool[k]); None: all."""
         if not self.cfg.action_mask:
             return allowed
-        lo = jnp.zeros(z.shape[-1]) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
-        mask = z > lo
+        mask = self._above_gate(z)
         return mask if allowed is None else mask & jnp.asarray(allowed, bool)
+
+    def _above_gate(self, z):
+        """bool[n, k]: Z above each skill's `gate_lo` (0 without thresholds), the one reading of the critics
+        that both the critic gate and the action mask use."""
+        lo = jnp.zeros(z.shape[-1]) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
+        return z > lo
 
     def _z(self, states):
         return self.embed(self.embed_params, skill_obs(states)).astype(jnp.float32)
@@ -267,8 +272,7 @@ class Trainer:
         if self.cfg.critic_gate:
             if z is None:
                 raise ValueError("Trainer.execute_batch: critic_gate needs the batch's Z")
-            lo = jnp.asarray(self.gate_lo, jnp.float32)
-            allowed = jnp.take_along_axis(z, skills[:, None], axis=1)[:, 0] > lo[skills]
+            allowed = jnp.take_along_axis(self._above_gate(z), skills[:, None], axis=1)[:, 0]
         else:
             allowed = jnp.ones(skills.shape, bool)
         return jax.vmap(lambda s, o, ok: execute(self.env, s, o, self.policy, self.library, allowed=ok))(
