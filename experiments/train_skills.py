@@ -90,10 +90,10 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
 
 
 def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  devices: int | None = None, achieved: str = "start"):
+                  devices: int | None = None, achieved: str = "start", colour_match: bool = False):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    critics = LearnedCritics(lib, passable=passable, achieved=achieved)
+    critics = LearnedCritics(lib, passable=passable, achieved=achieved, colour_match=colour_match)
     ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
@@ -101,6 +101,8 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, pass
         net["passable"] = passable
     if achieved != "any":  # folders from before the option hold "any" critics, and keep resuming as such
         net["achieved"] = achieved
+    if colour_match:  # likewise: folders from before session 18 hold critics without it
+        net["colour_match"] = True
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
@@ -131,6 +133,9 @@ def main(argv=None):
     ap.add_argument("--negative-map", action=argparse.BooleanOptionalAction, default=True,
                     help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
                          "the skill (CriticConfig.negative_coef = 1; on by default, --no-negative-map for off)")
+    ap.add_argument("--colour-match", action=argparse.BooleanOptionalAction, default=False,
+                    help="the critics' cells also embed whether they have the carried object's colour "
+                         "(LearnedCritics.colour_match: a key opens the door of its colour)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")
@@ -153,7 +158,8 @@ def main(argv=None):
     if a.only == "goto":
         return ghist
     ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
-                                  gs.params, a.passable, devices=a.devices, achieved=a.achieved)
+                                  gs.params, a.passable, devices=a.devices, achieved=a.achieved,
+                                  colour_match=a.colour_match)
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, measurer, training_thresholds
@@ -161,12 +167,12 @@ def main(argv=None):
     measure = measurer(policy, ct.critics, cs.params)
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
-        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
+        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match)
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
                        lo, hi, measure)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved)
+    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match)
     # training times from the histories: a resumed phase reports the time it took when it ran
     meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
                 critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,

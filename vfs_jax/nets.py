@@ -174,6 +174,7 @@ class PoseMaps(nn.Module):
     hidden: int = 32
     depth: int = 1  # hidden layers of the per-pose MLP
     shared_passable: bool = False  # one passable map for every head (motion does not depend on the skill)
+    colour_match: bool = False  # each cell also embeds "same colour as the carried object" (a relation)
 
     @nn.compact
     def __call__(self, image, carrying, skill=None):
@@ -181,6 +182,10 @@ class PoseMaps(nn.Module):
         t, col, st = (image[..., i].astype(jnp.int32) for i in range(3))
         e = (nn.Embed(N_TYPES, f, name="type")(t) + nn.Embed(C.NUM_COLORS, f, name="colour")(col)
              + nn.Embed(N_STATES, f, name="state")(st))
+        if self.colour_match:  # a key opens the door of its colour: without this bit every colour pair is a
+            # conjunction the per-pose layer must learn from rare states (a locked door, nothing carried)
+            same = (carrying[..., None, None, 0] != 0) & (col == carrying[..., None, None, 1].astype(jnp.int32))
+            e = e + nn.Embed(2, f, name="match")(same.astype(jnp.int32))
         h = nn.relu(Conv3x3(f, name="conv")(e))
         h = jnp.concatenate([e, h], axis=-1)
         carry = (nn.Embed(N_TYPES, self.hidden, name="carry_type")(carrying[..., 0].astype(jnp.int32))

@@ -99,6 +99,7 @@ class LearnedCritics:
     tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
     achieved: str = "start"  # where a skill with a final action counts as already achieved ("any": every pose)
+    colour_match: bool = False  # cells embed "same colour as the carried object" (`PoseMaps.colour_match`)
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
@@ -123,7 +124,7 @@ class LearnedCritics:
     @property
     def module(self) -> PoseMaps:
         return PoseMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
-                        shared_passable=self.shared_passable)
+                        shared_passable=self.shared_passable, colour_match=self.colour_match)
 
     @property
     def rounds(self) -> np.ndarray:

@@ -38,11 +38,12 @@ OPTIONS = "critics.json"  # the critics' construction options (beside the checkp
 
 
 def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned",
-                achieved: str = "start") -> pathlib.Path:
+                achieved: str = "start", colour_match: bool = False) -> pathlib.Path:
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
-    (pathlib.Path(out) / OPTIONS).write_text(json.dumps({"passable": passable, "achieved": achieved}))
+    opts = {"passable": passable, "achieved": achieved, "colour_match": colour_match}
+    (pathlib.Path(out) / OPTIONS).write_text(json.dumps(opts))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
     with ocp.StandardCheckpointer() as ck:
@@ -63,7 +64,8 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
     opt = json.loads(opts.read_text()) if opts.exists() else {}
     # folders written before an option existed hold critics trained without it: "learned", "any"
     net = SkillNet(goto_ids(lib), shared=shared)
-    critics = LearnedCritics(lib, passable=opt.get("passable", "learned"), achieved=opt.get("achieved", "any"))
+    critics = LearnedCritics(lib, passable=opt.get("passable", "learned"), achieved=opt.get("achieved", "any"),
+                             colour_match=opt.get("colour_match", False))
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
