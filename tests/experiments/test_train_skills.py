@@ -98,3 +98,23 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     cfg = json.loads((tmp_path / "learned" / TM.PRESETS["smoke"].tasks[0] / "config.json").read_text())
     assert cfg["critics"] == "learned" and len(cfg["skills"]) == 12  # the skills' fingerprint
     assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere
+
+
+def test_colour_match_option_round_trips_and_old_folders_load_without_it(smoke_out, tmp_path):
+    from vfs_jax.repr.critics import LearnedCritics
+    from vfs_jax.skills.bundle import OPTIONS, save_skills
+
+    assert T.load_skills(smoke_out).critics.colour_match is False  # the smoke run's default
+    sk = T.load_skills(smoke_out)
+    cm = LearnedCritics(passable="given", colour_match=True)
+    k = len(sk.lo)
+    save_skills(tmp_path, sk.policy.params, cm.init(jax.random.PRNGKey(0)), sk.lo, sk.hi, "given", "start", True)
+    back = T.load_skills(tmp_path)
+    assert back.critics.colour_match is True and back.critics.passable == "given"
+    assert back.critics(back.critic_params, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(
+        jax.random.PRNGKey(0)))).shape == (k,)
+    opts = json.loads((smoke_out / OPTIONS).read_text())
+    old = tmp_path / "old"
+    shutil.copytree(smoke_out / "skills", old / "skills")
+    (old / OPTIONS).write_text(json.dumps({k2: v for k2, v in opts.items() if k2 != "colour_match"}))
+    assert T.load_skills(old).critics.colour_match is False  # written before the option: critics without it

@@ -254,3 +254,43 @@ def test_reach_maps_give_the_values_and_the_negative_loss_reads_only_zero_return
     np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]), fin)), bce0,
                                rtol=1e-6)
     assert float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.5, 0.9]]), fin)) == 0.0
+
+
+def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
+    """With the match embedding (0 for "no match", v for "match"), nothing carried gives the logits of a
+    critic without the bit; carrying a key changes only poses near a cell of the key's colour."""
+    import dataclasses
+
+    from envs.maze import constants as C
+
+    s = jax.tree.map(lambda x: x[0], _states(1, seed=4))
+    plain, match = LearnedCritics(LIB), LearnedCritics(LIB, colour_match=True)
+    p = match.init(jax.random.PRNGKey(0))["params"]
+    assert "match" in p and "match" not in plain.init(jax.random.PRNGKey(0))["params"]
+    p = {**p, "match": {"embedding": jnp.zeros((2, match.features)).at[1].set(1.0)}}
+    base = {k: v for k, v in p.items() if k != "match"}
+    obs = skill_obs(s)
+    empty = dataclasses.replace(obs, carrying=jnp.zeros(2, jnp.uint8))
+    np.testing.assert_allclose(np.asarray(match.logits({"params": p}, empty)),
+                               np.asarray(plain.logits({"params": base}, empty)), atol=1e-6)
+    col = int(np.asarray(obs.image)[..., 1][np.asarray(obs.image)[..., 0] == C.DOOR][0])
+    key = dataclasses.replace(obs, carrying=jnp.array([C.KEY, col], jnp.uint8))
+    diff = np.abs(np.asarray(match.logits({"params": p}, key)) - np.asarray(plain.logits({"params": base}, key)))
+    same = np.asarray(obs.image)[..., 1] == col
+    near = np.zeros_like(same)  # cells within one step of a cell of that colour (the conv's reach, and the front)
+    for dx in (-2, -1, 0, 1, 2):
+        for dy in (-2, -1, 0, 1, 2):
+            near |= np.roll(same, (dx, dy), axis=(0, 1))
+    assert diff.max() > 1e-3 and diff[~near].max() < 1e-6
+
+
+def test_chunked_z_equals_one_vmap():
+    import dataclasses
+
+    c = LearnedCritics(LIB, passable="given", cpu_chunk=3)  # 8 observations: chunks of 3, 3 and a remainder of 2
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
+    obs = skill_obs(_states(8, seed=2))
+    chunked = jax.jit(lambda o: c(params, o))(obs)
+    whole = jax.jit(lambda o: dataclasses.replace(c, cpu_chunk=None)(params, o))(obs)
+    chex.assert_shape(chunked, (8, len(LIB)))
+    np.testing.assert_allclose(np.asarray(chunked), np.asarray(whole), atol=1e-6)

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
+from vfs_jax.batching import cpu_chunk
 from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
@@ -100,6 +101,7 @@ class LearnedCritics:
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
     achieved: str = "start"  # where a skill with a final action counts as already achieved ("any": every pose)
     colour_match: bool = False  # cells embed "same colour as the carried object" (`PoseMaps.colour_match`)
+    cpu_chunk: int | None = 8  # on a CPU, Z(s) of a batch runs this many observations at a time (`over_leading`)
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
@@ -175,23 +177,23 @@ class LearnedCritics:
             v, logit = self.value_maps(params, obs, True, tol=tol)
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
         logit = self.logits(params, obs)
-        sig = jax.nn.sigmoid(logit)
+        sig = jax.nn.sigmoid(logit[..., :2])  # (achieved, launch); the passable logit only where it is read
         start = jnp.asarray(self.start_only)
         goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
         pose = agent_pose(obs.image)
-        maps = reach(self._passable(obs, sig), pose, self.gamma, counts, tol)
+        maps = reach(self._passable(obs, logit), pose, self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]
         v = jnp.where(start, jnp.maximum(sig[pose[0], pose[1], pose[2], :, 0], v), v)
         return (v, logit) if with_logits else v
 
-    def _passable(self, obs: SkillObs, sig) -> jax.Array:
+    def _passable(self, obs: SkillObs, logit) -> jax.Array:
         """float32[W, H, 4]: the passable map the reachability reads: the given rule, or the shared learned
-        map from the sigmoid of the logits `sig` [W, H, 4, k, 3]."""
-        return given_passable(obs.image) if self.passable == "given" else sig[..., 0, 2]
+        map, the sigmoid of the logits `logit` [W, H, 4, k, 3]."""
+        return given_passable(obs.image) if self.passable == "given" else jax.nn.sigmoid(logit[..., 0, 2])
 
     def reach_maps(self, params, obs: SkillObs) -> jax.Array:
         """float32[W, H, 4, k], without gradient: each head's discounted reachability from the agent's pose
@@ -199,7 +201,7 @@ class LearnedCritics:
         from this state could have gone. Needs `shared_passable`."""
         if not self.shared_passable:
             raise ValueError("LearnedCritics.reach_maps needs shared_passable=True")
-        p = self._passable(obs, None if self.passable == "given" else jax.nn.sigmoid(self.logits(params, obs)))
+        p = self._passable(obs, None if self.passable == "given" else self.logits(params, obs))
         counts = tuple(sorted({int(r) for r in self.rounds}))
         maps = reach(jax.lax.stop_gradient(p), agent_pose(obs.image), self.gamma, counts, None)
         return jnp.stack([maps[counts.index(int(r))] for r in self.rounds], axis=-1)
@@ -208,6 +210,6 @@ class LearnedCritics:
         return self.at_agent(params, obs)
 
     def __call__(self, params, obs: SkillObs) -> jax.Array:
-        return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image)
+        return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image, cpu_chunk(self.cpu_chunk))
 
     aux_loss = staticmethod(zero_loss)
