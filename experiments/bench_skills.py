@@ -20,7 +20,6 @@ import jax.numpy as jnp
 
 import envs.maze as M
 from experiments import runinfo
-from vfs_jax.batching import vmap_chunked
 from vfs_jax.skills import OraclePolicy, default_library, execute, oracle, reference
 from vfs_jax.skills.scripted import scripted_choice
 
@@ -49,7 +48,7 @@ def _learned(lib, skills_dir=None):
 
 
 def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast",
-          skills_dir=None, chunk: int | None = None) -> dict:
+          skills_dir=None) -> dict:
     env = M.make(name)
     lib = default_library()
     if which == "learned":
@@ -70,7 +69,7 @@ def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, 
     def run(states, key):
         def body(c, k):
             s, steps = c
-            s, n = vmap_chunked(one, s, jax.random.split(k, batch), chunk=chunk)
+            s, n = jax.vmap(one)(s, jax.random.split(k, batch))
             return (s, steps + n.sum()), None
 
         return jax.lax.scan(body, (states, jnp.int32(0)), jax.random.split(key, transitions))[0]
@@ -85,8 +84,7 @@ def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, 
         _, low = jax.block_until_ready(f(states, jax.random.PRNGKey(3 + i)))
         times.append(time.perf_counter() - t0)
     t = statistics.median(times)
-    return {"env": name, "batch": batch, "mode": mode, "oracle": which, "chunk": chunk,
-            "transitions_per_s": batch * transitions / t,
+    return {"env": name, "batch": batch, "mode": mode, "oracle": which, "transitions_per_s": batch * transitions / t,
             "low_level_steps_per_s": int(low) / t, "compile_s": compile_s}
 
 
@@ -98,8 +96,6 @@ def main(argv=None):
     p.add_argument("--oracles", default="fast", help="comma list of " + ", ".join(ORACLES))
     p.add_argument("--target", type=int, default=20000, help="transitions per timed call")
     p.add_argument("--json", default=None)
-    p.add_argument("--chunks", default="0",
-                   help="comma list: run the batch this many envs at a time (vfs_jax.batching.vmap_chunked); 0 = one vmap")
     p.add_argument("--skills", default=None, help="train_skills --out folder for --oracles learned (default: "
                                                    "fresh params, same cost)")
     a = p.parse_args(argv)
@@ -109,17 +105,15 @@ def main(argv=None):
     bad = [o for o in a.oracles.split(",") if o not in ORACLES]
     if bad:
         raise SystemExit(f"--oracles: unknown {bad}; choose from {list(ORACLES)}")
-    chunks = [int(c) or None for c in a.chunks.split(",")]
-    print("| env | batch | mode | oracle | chunk | SMDP transitions/s | low-level steps/s | compile s |\n"
-          "|---|---|---|---|---|---|---|---|")
+    print("| env | batch | mode | oracle | SMDP transitions/s | low-level steps/s | compile s |\n"
+          "|---|---|---|---|---|---|---|")
     for name in a.envs.split(","):
         for b in (int(x) for x in a.batches.split(",")):
             for mode in a.modes.split(","):
-                for which, ch in ((w, c) for w in a.oracles.split(",") for c in chunks):
-                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills,
-                              chunk=ch)
+                for which in a.oracles.split(","):
+                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills)
                     rows.append(r)
-                    print(f"| {name} | {b} | {mode} | {which} | {ch or '-'} | {r['transitions_per_s']:,.0f} "
+                    print(f"| {name} | {b} | {mode} | {which} | {r['transitions_per_s']:,.0f} "
                           f"| {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)
                 runinfo.write_json(a.json, {**info, "rows": rows})  # after every row: a run cut short keeps them
     return rows

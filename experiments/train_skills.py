@@ -90,7 +90,7 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
 
 
 def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  devices: int | None = None, achieved: str = "start", colour_match: bool = False):
+                  devices: int | None = None, achieved: str = "start", colour_match: bool = True):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
     critics = LearnedCritics(lib, passable=passable, achieved=achieved, colour_match=colour_match)
@@ -133,9 +133,10 @@ def main(argv=None):
     ap.add_argument("--negative-map", action=argparse.BooleanOptionalAction, default=True,
                     help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
                          "the skill (CriticConfig.negative_coef = 1; on by default, --no-negative-map for off)")
-    ap.add_argument("--colour-match", action=argparse.BooleanOptionalAction, default=False,
+    ap.add_argument("--colour-match", action=argparse.BooleanOptionalAction, default=True,
                     help="the critics' cells also embed whether they have the carried object's colour "
-                         "(LearnedCritics.colour_match: a key opens the door of its colour)")
+                         "(LearnedCritics.colour_match: a key opens the door of its colour; on by default since "
+                         "session 18, --no-colour-match for the critics before it)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")

@@ -104,17 +104,17 @@ def test_colour_match_option_round_trips_and_old_folders_load_without_it(smoke_o
     from vfs_jax.repr.critics import LearnedCritics
     from vfs_jax.skills.bundle import OPTIONS, save_skills
 
-    assert T.load_skills(smoke_out).critics.colour_match is False  # the smoke run's default
     sk = T.load_skills(smoke_out)
-    cm = LearnedCritics(passable="given", colour_match=True)
-    k = len(sk.lo)
-    save_skills(tmp_path, sk.policy.params, cm.init(jax.random.PRNGKey(0)), sk.lo, sk.hi, "given", "start", True)
+    assert sk.critics.colour_match is True  # the default since session 18
+    off = LearnedCritics(passable="given", colour_match=False)
+    save_skills(tmp_path, sk.policy.params, off.init(jax.random.PRNGKey(0)), sk.lo, sk.hi, "given", "start", False)
     back = T.load_skills(tmp_path)
-    assert back.critics.colour_match is True and back.critics.passable == "given"
-    assert back.critics(back.critic_params, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(
-        jax.random.PRNGKey(0)))).shape == (k,)
-    opts = json.loads((smoke_out / OPTIONS).read_text())
-    old = tmp_path / "old"
-    shutil.copytree(smoke_out / "skills", old / "skills")
-    (old / OPTIONS).write_text(json.dumps({k2: v for k2, v in opts.items() if k2 != "colour_match"}))
-    assert T.load_skills(old).critics.colour_match is False  # written before the option: critics without it
+    assert back.critics.colour_match is False and back.critics.passable == "given"
+    obs = skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0)))
+    assert back.critics(back.critic_params, obs).shape == (len(sk.lo),)
+    opts = json.loads((tmp_path / OPTIONS).read_text())
+    (tmp_path / OPTIONS).write_text(json.dumps({k: v for k, v in opts.items() if k != "colour_match"}))
+    assert T.load_skills(tmp_path).critics.colour_match is False  # written before the option: critics without it
+    (tmp_path / OPTIONS).write_text(json.dumps({**opts, "colour_match": True}))
+    with pytest.raises(ValueError, match="does not hold this version"):  # its params lack the match embedding
+        T.load_skills(tmp_path)

@@ -264,7 +264,7 @@ def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
     from envs.maze import constants as C
 
     s = jax.tree.map(lambda x: x[0], _states(1, seed=4))
-    plain, match = LearnedCritics(LIB), LearnedCritics(LIB, colour_match=True)
+    plain, match = LearnedCritics(LIB, colour_match=False), LearnedCritics(LIB, colour_match=True)
     p = match.init(jax.random.PRNGKey(0))["params"]
     assert "match" in p and "match" not in plain.init(jax.random.PRNGKey(0))["params"]
     p = {**p, "match": {"embedding": jnp.zeros((2, match.features)).at[1].set(1.0)}}
@@ -283,14 +283,3 @@ def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
             near |= np.roll(same, (dx, dy), axis=(0, 1))
     assert diff.max() > 1e-3 and diff[~near].max() < 1e-6
 
-
-def test_chunked_z_equals_one_vmap():
-    import dataclasses
-
-    c = LearnedCritics(LIB, passable="given", cpu_chunk=3)  # 8 observations: chunks of 3, 3 and a remainder of 2
-    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
-    obs = skill_obs(_states(8, seed=2))
-    chunked = jax.jit(lambda o: c(params, o))(obs)
-    whole = jax.jit(lambda o: dataclasses.replace(c, cpu_chunk=None)(params, o))(obs)
-    chex.assert_shape(chunked, (8, len(LIB)))
-    np.testing.assert_allclose(np.asarray(chunked), np.asarray(whole), atol=1e-6)

@@ -10,8 +10,6 @@ from typing import Any, Callable, Protocol
 import jax
 import jax.numpy as jnp
 
-from vfs_jax.batching import vmap_chunked
-
 Params = Any
 
 
@@ -29,16 +27,14 @@ class Embed(Protocol):
         ...
 
 
-def over_leading(fn: Callable, tree: Any, trailing: int, leaf: Callable[[Any], jax.Array],
-                 chunk: int | None = None) -> Any:
+def over_leading(fn: Callable, tree: Any, trailing: int, leaf: Callable[[Any], jax.Array]) -> Any:
     """Apply `fn` (written for one item) to `tree` with any leading dims: `leaf(tree)` is a reference
-    array whose last `trailing` dims belong to one item. `chunk`: `chunk` items at a time
-    (`vfs_jax.batching.vmap_chunked`, the same values)."""
+    array whose last `trailing` dims belong to one item."""
     batch = leaf(tree).shape[:leaf(tree).ndim - trailing]
     if not batch:
         return fn(tree)
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[len(batch):]), tree)
-    out = vmap_chunked(fn, flat, chunk=chunk)
+    out = jax.vmap(fn)(flat)
     return jax.tree.map(lambda y: y.reshape(batch + y.shape[1:]), out)
 
 

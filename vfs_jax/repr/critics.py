@@ -28,7 +28,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.batching import cpu_chunk
 from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
@@ -100,8 +99,7 @@ class LearnedCritics:
     tol: float | None = 1e-5  # Z(s) stops value iteration once converged (None: tau rounds, differentiable)
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
     achieved: str = "start"  # where a skill with a final action counts as already achieved ("any": every pose)
-    colour_match: bool = False  # cells embed "same colour as the carried object" (`PoseMaps.colour_match`)
-    cpu_chunk: int | None = 8  # on a CPU, Z(s) of a batch runs this many observations at a time (`over_leading`)
+    colour_match: bool = True  # cells embed "same colour as the carried object" (`PoseMaps.colour_match`; session 18)
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
@@ -210,6 +208,6 @@ class LearnedCritics:
         return self.at_agent(params, obs)
 
     def __call__(self, params, obs: SkillObs) -> jax.Array:
-        return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image, cpu_chunk(self.cpu_chunk))
+        return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image)
 
     aux_loss = staticmethod(zero_loss)
