@@ -90,10 +90,12 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
 
 
 def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  devices: int | None = None, achieved: str = "start", colour_match: bool = True):
+                  devices: int | None = None, achieved: str = "start", colour_match: bool = True,
+                  per_skill: bool = False):
     lib = default_library()
     sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    critics = LearnedCritics(lib, passable=passable, achieved=achieved, colour_match=colour_match)
+    critics = LearnedCritics(lib, passable=passable, achieved=achieved, colour_match=colour_match,
+                             per_skill=per_skill)
     ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
@@ -103,6 +105,8 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, pass
         net["achieved"] = achieved
     if colour_match:  # likewise: folders from before session 18 hold critics without it
         net["colour_match"] = True
+    if per_skill:
+        net["per_skill"] = True
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
@@ -137,12 +141,22 @@ def main(argv=None):
                     help="the critics' cells also embed whether they have the carried object's colour "
                          "(LearnedCritics.colour_match: a key opens the door of its colour; on by default since "
                          "session 18, --no-colour-match for the critics before it)")
+    ap.add_argument("--critic-net", choices=("shared", "per-skill"), default="shared",
+                    help="one critic network with a head per skill, or one network per skill (needs --passable given)")
+    ap.add_argument("--critic-chunks", type=int, default=None,
+                    help="critic training chunks (default: the preset's; e.g. a reduced comparison of --critic-net)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
                     help="goto: stop after the GoTo phase; export: train (or resume) and save the networks, "
                          "without the held-out evaluation")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     p = dataclasses.replace(p, shared=a.goto_net == "shared")
+    if a.critic_chunks is not None:
+        if a.critic_chunks < 1:
+            raise SystemExit(f"--critic-chunks must be >= 1, got {a.critic_chunks}")
+        p = dataclasses.replace(p, critic_chunks=a.critic_chunks)
+    if a.critic_net == "per-skill" and a.passable != "given":
+        raise SystemExit("--critic-net per-skill needs --passable given (one passable map per network is not built)")
     if a.negative_map:
         p = dataclasses.replace(p, critic=dataclasses.replace(p.critic, negative_coef=1.0))
     out = pathlib.Path(a.out or f"runs/skills/{p.name}")
@@ -160,7 +174,7 @@ def main(argv=None):
         return ghist
     ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
                                   gs.params, a.passable, devices=a.devices, achieved=a.achieved,
-                                  colour_match=a.colour_match)
+                                  colour_match=a.colour_match, per_skill=a.critic_net == "per-skill")
     policy = LearnedPolicy(default_library(), a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, measurer, training_thresholds
@@ -168,12 +182,14 @@ def main(argv=None):
     measure = measurer(policy, ct.critics, cs.params)
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
-        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match)
+        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match,
+                    a.critic_net == "per-skill")
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
                        lo, hi, measure)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match)
+    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match,
+                    a.critic_net == "per-skill")
     # training times from the histories: a resumed phase reports the time it took when it ran
     meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
                 critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,

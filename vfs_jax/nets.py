@@ -212,6 +212,24 @@ class PoseMaps(nn.Module):
         return out.reshape(out.shape[:-1] + (k, 3))  # [..., W, H, 4, heads, 3]
 
 
+class PerSkillMaps(nn.Module):
+    """`n_heads` independent `PoseMaps` of one head each (no shared weights), stacked on the head axis:
+    the per-skill alternative to one network with a head per skill. Output [..., W, H, 4, n_heads, 3]."""
+
+    n_heads: int
+    features: int = 16
+    hidden: int = 32
+    colour_match: bool = False
+
+    @nn.compact
+    def __call__(self, image, carrying):
+        stack = nn.vmap(PoseMaps, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                        out_axes=0, axis_size=self.n_heads)
+        out = stack(n_heads=1, features=self.features, hidden=self.hidden, shared_passable=True,
+                    colour_match=self.colour_match, name="heads")(image, carrying)  # [k, ..., W, H, 4, 1, 3]
+        return jnp.moveaxis(out[..., 0, :], 0, -2)
+
+
 class MLP(nn.Module):
     """Fully connected ReLU layers, then a linear output layer of `out` units."""
 

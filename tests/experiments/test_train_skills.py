@@ -81,6 +81,16 @@ def test_bad_arguments_fail_with_a_message(argv, capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["--preset", "smoke", "--critic-chunks", "0"], "--critic-chunks must be >= 1"),
+    (["--preset", "smoke", "--critic-net", "per-skill", "--passable", "learned"], "needs --passable given"),
+])
+def test_bad_values_are_refused_before_any_work(argv, message, tmp_path):
+    with pytest.raises(SystemExit, match=message):
+        T.main([*argv, "--out", str(tmp_path / "x")])
+    assert not (tmp_path / "x").exists()
+
+
 def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     """`train_maze --critics learned --policies learned`: the DDQN over the learned critics, executing the
     learned GoTo skills; tables under results/learned with the rows labelled, never over the oracle's."""

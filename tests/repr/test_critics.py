@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
 from vfs_jax.repr.critics import LearnedCritics, classify, thresholds
 from vfs_jax.rl.policy_eval import exact_labels, skill_returns
@@ -283,3 +284,20 @@ def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
             near |= np.roll(same, (dx, dy), axis=(0, 1))
     assert diff.max() > 1e-3 and diff[~near].max() < 1e-6
 
+
+
+def test_per_skill_critics_are_independent_networks():
+    """`per_skill=True`: one PoseMaps per skill, stacked; head j's value depends on slice j of the params
+    only, and the values have the shared critics' shape."""
+    c = LearnedCritics(LIB, passable="given", per_skill=True, tol=None)
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(1)))
+    k = len(LIB)
+    chex.assert_tree_shape_prefix(params["params"]["heads"], (k,))
+    obs = skill_obs(_states(2, seed=5))
+    chex.assert_shape(c(params, obs), (2, k))
+    j = 0  # GoTo(door): a walking head
+    g = jax.grad(lambda p: c(p, obs)[:, j].sum())(params)
+    norms = np.asarray(sum(jnp.abs(x).reshape(k, -1).sum(1) for x in jax.tree.leaves(g["params"]["heads"])))
+    assert norms[j] > 0 and np.all(norms[np.arange(k) != j] == 0)
+    with pytest.raises(ValueError, match="per_skill needs passable='given'"):
+        LearnedCritics(LIB, per_skill=True)

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.nets import PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
+from vfs_jax.nets import PerSkillMaps, PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays, nav_passable
@@ -100,12 +100,15 @@ class LearnedCritics:
     passable: str = "learned"  # or "given": the motion rule read off the observation (module docstring)
     achieved: str = "start"  # where a skill with a final action counts as already achieved ("any": every pose)
     colour_match: bool = True  # cells embed "same colour as the carried object" (`PoseMaps.colour_match`; session 18)
+    per_skill: bool = False  # one independent network per skill (`nets.PerSkillMaps`) instead of one with k heads
 
     def __post_init__(self):
         if self.passable not in PASSABLE:
             raise ValueError(f"LearnedCritics.passable must be one of {PASSABLE}, got {self.passable!r}")
         if self.achieved not in ACHIEVED:
             raise ValueError(f"LearnedCritics.achieved must be one of {ACHIEVED}, got {self.achieved!r}")
+        if self.per_skill and self.passable != "given":  # per-skill nets have no passable map to share
+            raise ValueError(f"LearnedCritics.per_skill needs passable='given', got {self.passable!r}")
 
     @property
     def start_only(self) -> np.ndarray:
@@ -122,7 +125,10 @@ class LearnedCritics:
         return len(self.library)
 
     @property
-    def module(self) -> PoseMaps:
+    def module(self) -> PoseMaps | PerSkillMaps:
+        if self.per_skill:
+            return PerSkillMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
+                                colour_match=self.colour_match)
         return PoseMaps(n_heads=self.dim, features=self.features, hidden=self.hidden,
                         shared_passable=self.shared_passable, colour_match=self.colour_match)
 

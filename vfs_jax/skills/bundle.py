@@ -38,11 +38,11 @@ OPTIONS = "critics.json"  # the critics' construction options (beside the checkp
 
 
 def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned",
-                achieved: str = "start", colour_match: bool = False) -> pathlib.Path:
+                achieved: str = "start", colour_match: bool = False, per_skill: bool = False) -> pathlib.Path:
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
-    opts = {"passable": passable, "achieved": achieved, "colour_match": colour_match}
+    opts = {"passable": passable, "achieved": achieved, "colour_match": colour_match, "per_skill": per_skill}
     (pathlib.Path(out) / OPTIONS).write_text(json.dumps(opts))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
@@ -65,7 +65,7 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
     # folders written before an option existed hold critics trained without it: "learned", "any"
     net = SkillNet(goto_ids(lib), shared=shared)
     critics = LearnedCritics(lib, passable=opt.get("passable", "learned"), achieved=opt.get("achieved", "any"),
-                             colour_match=opt.get("colour_match", False))
+                             colour_match=opt.get("colour_match", False), per_skill=opt.get("per_skill", False))
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
