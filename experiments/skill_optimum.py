@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 import envs.maze as M
 from envs.maze.bfs import optimal_steps
-from experiments import runinfo
+from experiments import oracle_ceiling, runinfo
 from vfs_jax.skills import OraclePolicy, default_library, execute
 
 
@@ -126,14 +126,16 @@ def main(argv=None):
         raise SystemExit(f"--tasks: unknown {bad}; valid: {', '.join(valid)}")
     info = runinfo.meta()
     rows = []
-    print("| task | layouts | solved | BFS-optimal steps | fewest steps over skill sequences | SPL ceiling | rounds |\n"
-          "|---|---|---|---|---|---|---|")
+    print("| task | layouts | solved | BFS-optimal steps | fewest steps over skill sequences | SPL ceiling "
+          "| scripted policy's SPL, same layouts | rounds |\n|---|---|---|---|---|---|---|---|")
     for name in tasks:
         r = search(name, a.episodes, a.seed, a.depth, batch=a.batch)
+        r["scripted_spl"] = oracle_ceiling.run_task(name, a.episodes, a.seed)["spl"]  # the same keys, so layouts
         rows.append(r)
         best = "-" if r["mean_best_skill_steps"] is None else f"{r['mean_best_skill_steps']:.1f}"
         print(f"| {name} | {r['episodes']} | {r['solved']:.2f} | {r['mean_optimal_steps']:.1f} | {best} "
-              f"| {r['spl_ceiling']:.3f} | {r['rounds']}{'' if r['exhausted'] else ' (depth cap)'} |", flush=True)
+              f"| {r['spl_ceiling']:.3f} | {r['scripted_spl']:.3f} "
+              f"| {r['rounds']}{'' if r['exhausted'] else ' (depth cap)'} |", flush=True)
         runinfo.write_json(a.json, {**info, "command": "python -m experiments.skill_optimum " + " ".join(
             argv if argv is not None else __import__("sys").argv[1:]), "rows": rows})
     return rows
