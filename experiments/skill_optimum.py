@@ -14,6 +14,7 @@ one jitted, vmapped call; the bookkeeping (hashing states) is on the host.
 """
 
 import argparse
+import sys
 import time
 
 import jax
@@ -89,10 +90,9 @@ def search(name: str, episodes: int, seed: int = 0, depth: int = 40, progress: b
                 if seen[e].get(key, np.inf) <= c:
                     continue
                 seen[e][key] = c
-                nxt.append((e, jax.tree.map(lambda x, i=i: x[i], s_o), c))
+                nxt.append((e, jax.tree.map(lambda x, i=i: x[i], s_o), c, key))
         # drop entries superseded within this round (a later, cheaper path to the same state)
-        frontier = [f for f in nxt if seen[f[0]][_key(jax.tree.map(lambda x: x[None], f[1]), 0)] == f[2]
-                    and f[2] < best[f[0]]]
+        frontier = [(e, s, c) for e, s, c, key in nxt if seen[e][key] == c and c < best[e]]
         rounds += 1
         bar.update(1)
         bar.set_postfix(frontier=len(frontier), solved=int(np.isfinite(best).sum()))
@@ -137,7 +137,7 @@ def main(argv=None):
               f"| {r['spl_ceiling']:.3f} | {r['scripted_spl']:.3f} "
               f"| {r['rounds']}{'' if r['exhausted'] else ' (depth cap)'} |", flush=True)
         runinfo.write_json(a.json, {**info, "command": "python -m experiments.skill_optimum " + " ".join(
-            argv if argv is not None else __import__("sys").argv[1:]), "rows": rows})
+            argv if argv is not None else sys.argv[1:]), "rows": rows})
     return rows
 
 

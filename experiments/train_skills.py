@@ -24,7 +24,7 @@ from vfs_jax.rl.actor_critic import A2C, A2CConfig
 from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
 from vfs_jax.run import Run, run_chunks, write_json
 from vfs_jax.skills import default_library
-from vfs_jax.skills.bundle import load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
+from vfs_jax.skills.bundle import BEFORE_OPTIONS, load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
 from vfs_jax.skills.starts import TASKS, StartSampler, compiled, filled
 
@@ -99,14 +99,9 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, pass
     ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
-    if passable != "learned":  # the default leaves the config (and so old runs' folders) as they were
-        net["passable"] = passable
-    if achieved != "any":  # folders from before the option hold "any" critics, and keep resuming as such
-        net["achieved"] = achieved
-    if colour_match:  # likewise: folders from before session 18 hold critics without it
-        net["colour_match"] = True
-    if per_skill:
-        net["per_skill"] = True
+    # an option enters the config only where it differs from what folders written before it hold, so those
+    # folders keep resuming as they were
+    net.update({f: getattr(critics, f) for f, old in BEFORE_OPTIONS.items() if getattr(critics, f) != old})
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, chunk_fn, step = _jitted(ct)
@@ -182,14 +177,12 @@ def main(argv=None):
     measure = measurer(policy, ct.critics, cs.params)
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
-        save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match,
-                    a.critic_net == "per-skill")
+        save_skills(out, gs.params, ct.critics, cs.params, lo, hi)
         return chist
     metrics = evaluate(p, policy, ct.critics, cs.params, jax.random.fold_in(jax.random.PRNGKey(10_000), a.seed),
                        lo, hi, measure)
     t_eval = time.perf_counter() - t0 - t_goto - t_critics
-    save_skills(out, gs.params, cs.params, lo, hi, a.passable, a.achieved, a.colour_match,
-                    a.critic_net == "per-skill")
+    save_skills(out, gs.params, ct.critics, cs.params, lo, hi)
     # training times from the histories: a resumed phase reports the time it took when it ran
     meta.update(wall_s=time.perf_counter() - t0, goto_s=sum(h["seconds"] for h in ghist),
                 critics_s=sum(h["seconds"] for h in chist), eval_s=t_eval, invocation_goto_s=t_goto,

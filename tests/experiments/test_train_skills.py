@@ -117,7 +117,7 @@ def test_colour_match_option_round_trips_and_old_folders_load_without_it(smoke_o
     sk = T.load_skills(smoke_out)
     assert sk.critics.colour_match is True  # the default since session 18
     off = LearnedCritics(passable="given", colour_match=False)
-    save_skills(tmp_path, sk.policy.params, off.init(jax.random.PRNGKey(0)), sk.lo, sk.hi, "given", "start", False)
+    save_skills(tmp_path, sk.policy.params, off, off.init(jax.random.PRNGKey(0)), sk.lo, sk.hi)
     back = T.load_skills(tmp_path)
     assert back.critics.colour_match is False and back.critics.passable == "given"
     obs = skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0)))

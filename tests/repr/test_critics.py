@@ -285,7 +285,6 @@ def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
     assert diff.max() > 1e-3 and diff[~near].max() < 1e-6
 
 
-
 def test_per_skill_critics_are_independent_networks():
     """`per_skill=True`: one PoseMaps per skill, stacked; head j's value depends on slice j of the params
     only, and the values have the shared critics' shape."""

@@ -37,12 +37,16 @@ class LearnedSkills:
 OPTIONS = "critics.json"  # the critics' construction options (beside the checkpoint; absent: the defaults)
 
 
-def save_skills(out, goto_params, critic_params, lo, hi, passable: str = "learned",
-                achieved: str = "start", colour_match: bool = False, per_skill: bool = False) -> pathlib.Path:
+# The LearnedCritics fields critics.json keeps, with what a folder written before each one existed holds
+BEFORE_OPTIONS = {"passable": "learned", "achieved": "any", "colour_match": False, "per_skill": False}
+
+
+def save_skills(out, goto_params, critics: LearnedCritics, critic_params, lo, hi) -> pathlib.Path:
+    """Write the networks, the thresholds and `critics`' construction options (`BEFORE_OPTIONS`' fields)."""
     import orbax.checkpoint as ocp
 
     path = (pathlib.Path(out) / "skills").resolve()
-    opts = {"passable": passable, "achieved": achieved, "colour_match": colour_match, "per_skill": per_skill}
+    opts = {f: getattr(critics, f) for f in BEFORE_OPTIONS}
     (pathlib.Path(out) / OPTIONS).write_text(json.dumps(opts))
     tree = {"goto": goto_params, "critics": critic_params,
             "thresholds": {"lo": np.asarray(lo, np.float32), "hi": np.asarray(hi, np.float32)}}
@@ -64,8 +68,7 @@ def load_skills(out, shared: bool = True) -> LearnedSkills:
     opt = json.loads(opts.read_text()) if opts.exists() else {}
     # folders written before an option existed hold critics trained without it: "learned", "any"
     net = SkillNet(goto_ids(lib), shared=shared)
-    critics = LearnedCritics(lib, passable=opt.get("passable", "learned"), achieved=opt.get("achieved", "any"),
-                             colour_match=opt.get("colour_match", False), per_skill=opt.get("per_skill", False))
+    critics = LearnedCritics(lib, **{f: opt.get(f, old) for f, old in BEFORE_OPTIONS.items()})
     k = len(lib)
     abstract = {"goto": net.init(jax.random.PRNGKey(0)), "critics": critics.init(jax.random.PRNGKey(0)),
                 "thresholds": {"lo": np.zeros(k, np.float32), "hi": np.zeros(k, np.float32)}}
