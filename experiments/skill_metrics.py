@@ -12,6 +12,7 @@ import numpy as np
 
 from vfs_jax.repr.critics import classify, fit_thresholds, thresholds
 from vfs_jax.rl.policy_eval import exact_labels, skill_returns
+from vfs_jax.run import Ahead
 from vfs_jax.skills import OraclePolicy, default_library
 from vfs_jax.skills.executor import present
 from vfs_jax.skills.oracle import exact_values
@@ -61,11 +62,24 @@ def _bind(policy):
     return lambda pp: policy.with_params(pp) if hasattr(policy, "with_params") else policy
 
 
-def measurer(policy, critics, cparams):
-    """`fn(states) -> dict`: the jitted `_measure` of a policy and critics. One compile serves the training
-    thresholds and the held-out evaluation (same batch shape), where two programs compiled ~90 s in a smoke run."""
-    f = jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
+def _measure_jit(policy, critics):
+    return jax.jit(lambda pp, cp, s: _measure(_bind(policy)(pp), critics, cp, s))
+
+
+def measurer(policy, critics, cparams, fn=None):
+    """`fn(states) -> dict`: the jitted `_measure` of a policy and critics (or `fn`, that program compiled
+    ahead by `measure_ahead`). One compile serves the training thresholds and the held-out evaluation (same
+    batch shape), where two programs compiled ~90 s in a smoke run."""
+    f = fn or _measure_jit(policy, critics)
     return lambda s: f(getattr(policy, "params", ()), cparams, s)
+
+
+def measure_ahead(policy, critics, policy_params, critic_params, pool, n: int | None = None):
+    """`measurer`'s program compiled in the background (`run.Ahead`) for batches of min(BATCH, n) states
+    (n: the pool's size) from abstract policy params, critic params and a state pool."""
+    n = n or jax.tree.leaves(pool)[0].shape[0]
+    s = jax.tree.map(lambda x: jax.ShapeDtypeStruct((min(BATCH, n),) + x.shape[1:], x.dtype), pool)
+    return Ahead(_measure_jit(policy, critics), policy_params, critic_params, s)
 
 
 def training_thresholds(policy, critics, cparams, states, n: int = 2000, measure=None):

@@ -22,7 +22,7 @@ from vfs_jax import shard
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl.actor_critic import A2C, A2CConfig
 from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
-from vfs_jax.run import Run, run_chunks, write_json
+from vfs_jax.run import Ahead, Run, run_chunks, write_json
 from vfs_jax.skills import default_library
 from vfs_jax.skills.bundle import BEFORE_OPTIONS, load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
 from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
@@ -89,14 +89,32 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
     return a2c, state, hist
 
 
-def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, passable: str = "learned",
-                  devices: int | None = None, achieved: str = "start", colour_match: bool = True,
-                  per_skill: bool = False):
-    lib = default_library()
-    sampler = StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
-    critics = LearnedCritics(lib, passable=passable, achieved=achieved, colour_match=colour_match,
+def critic_trainer(p: Preset, policy, passable: str = "learned", devices: int | None = None,
+                   achieved: str = "start", colour_match: bool = True, per_skill: bool = False) -> CriticTrainer:
+    critics = LearnedCritics(default_library(), passable=passable, achieved=achieved, colour_match=colour_match,
                              per_skill=per_skill)
-    ct = CriticTrainer(p.critic, critics, policy, sampler, skill_mesh(devices, p.critic.batch))
+    return CriticTrainer(p.critic, critics, policy, StartSampler(p.tasks, p.walkers, p.pool, size=p.size),
+                         skill_mesh(devices, p.critic.batch))
+
+
+def compile_ahead(ct: CriticTrainer, key):
+    """The critic phase's chunk and the held-out measurement, compiled in the background (`run.Ahead`)
+    while the GoTo phase runs: (chunk, measure program). Only without a device mesh (the executables are
+    compiled for unsharded arguments)."""
+    from experiments.skill_metrics import measure_ahead
+
+    if ct.mesh is not None:
+        return None, None
+    starts = jax.eval_shape(ct.sampler.init, key)
+    pp = jax.eval_shape(ct.policy.net.init, key)
+    chunk = Ahead(_jitted(ct)[1], jax.eval_shape(ct.init, key, starts, pp))
+    return chunk, measure_ahead(ct.policy, ct.critics, pp, jax.eval_shape(ct.critics.init, key), starts.pool)
+
+
+def train_critics(p: Preset, out: pathlib.Path, key, ct: CriticTrainer, policy_params, chunk_fn=None):
+    """The critics by policy evaluation of `ct.policy` with `policy_params` (resumes); `chunk_fn`: the
+    chunk compiled ahead (`compile_ahead`), else `ct`'s jitted one."""
+    critics = ct.critics
     net = {"gamma": critics.gamma, "features": critics.features, "hidden": critics.hidden,
            "shared_passable": critics.shared_passable}
     # an option enters the config only where it differs from what folders written before it hold, so those
@@ -104,13 +122,13 @@ def train_critics(p: Preset, out: pathlib.Path, key, policy, policy_params, pass
     net.update({f: getattr(critics, f) for f, old in BEFORE_OPTIONS.items() if getattr(critics, f) != old})
     run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
-    init_fn, chunk_fn, step = _jitted(ct)
+    init_fn, jitted_chunk, step = _jitted(ct)
     k_pool, k_init = jax.random.split(key)
-    init = lambda: init_fn(k_init, filled(sampler, k_pool, step), policy_params)
+    init = lambda: init_fn(k_init, filled(ct.sampler, k_pool, step), policy_params)
     rec = lambda m: {"loss": float(m["loss"]), "mae": np.asarray(m["mae"]).tolist()}
-    state, hist = run_chunks(run, init, chunk_fn, p.critic_chunks, f"critics ({p.name})", rec)
+    state, hist = run_chunks(run, init, chunk_fn or jitted_chunk, p.critic_chunks, f"critics ({p.name})", rec)
     run.close()
-    return ct, state, hist
+    return state, hist
 
 
 def main(argv=None):
@@ -163,18 +181,20 @@ def main(argv=None):
           file=sys.stderr)
     t0 = time.perf_counter()
     key = jax.random.PRNGKey(a.seed)
+    lib = default_library()
+    ct = critic_trainer(p, LearnedPolicy(lib, SkillNet(goto_ids(lib), shared=p.shared)), a.passable, a.devices,
+                        a.achieved, a.colour_match, a.critic_net == "per-skill")
+    chunk_ahead, measure_fn = compile_ahead(ct, key) if a.only != "goto" else (None, None)
     a2c, gs, ghist = train_goto(p, out, jax.random.fold_in(key, 0), devices=a.devices)
     t_goto = time.perf_counter() - t0
     if a.only == "goto":
         return ghist
-    ct, cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), LearnedPolicy(default_library(), a2c.net),
-                                  gs.params, a.passable, devices=a.devices, achieved=a.achieved,
-                                  colour_match=a.colour_match, per_skill=a.critic_net == "per-skill")
-    policy = LearnedPolicy(default_library(), a2c.net, gs.params)
+    cs, chist = train_critics(p, out, jax.random.fold_in(key, 1), ct, gs.params, chunk_ahead)
+    policy = LearnedPolicy(lib, a2c.net, gs.params)
     t_critics = time.perf_counter() - t0 - t_goto
     from experiments.skill_metrics import evaluate, figures, measurer, training_thresholds
 
-    measure = measurer(policy, ct.critics, cs.params)
+    measure = measurer(policy, ct.critics, cs.params, measure_fn)
     lo, hi = training_thresholds(policy, ct.critics, cs.params, cs.starts.pool, measure=measure)
     if a.only == "export":
         save_skills(out, gs.params, ct.critics, cs.params, lo, hi)

@@ -10,6 +10,7 @@ a stop with a clear error on a non-finite loss, and atomic JSON writes.
         history.append(...); run.save(chunk + 1, state, history)
 """
 
+import concurrent.futures
 import json
 import os
 import pathlib
@@ -38,6 +39,33 @@ def _jsonable(x):
     if isinstance(x, (np.generic, np.ndarray)) or hasattr(x, "__array__"):
         return np.asarray(x).tolist()
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+_COMPILER = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="compile-ahead")
+
+
+class Ahead:
+    """A jitted function compiled in a background thread for abstract arguments (`jax.ShapeDtypeStruct`
+    pytrees, e.g. from `jax.eval_shape`), so its compile overlaps the work before its first call (XLA
+    compiles outside the GIL; one background thread, so compiles queue in the order asked). Calling it
+    waits for that compile and runs the executable; arguments of other shapes, or a failed compile, fall
+    back to the jitted function. Why: a smoke run is compile-bound, its phases' programs compiled one after
+    another on one of the two cores."""
+
+    def __init__(self, jitted, *abstract):
+        self.jitted = jitted
+        self._future = _COMPILER.submit(lambda: jitted.lower(*abstract).compile())
+
+    def __call__(self, *args):
+        try:
+            exe = self._future.result()
+        except Exception as e:  # a compile that fails here fails again, with its real error, in the jit
+            print(f"compile ahead failed ({type(e).__name__}); compiling on first call", file=sys.stderr)
+            return self.jitted(*args)
+        try:
+            return exe(*args)
+        except TypeError:  # other shapes or dtypes than compiled for
+            return self.jitted(*args)
 
 
 class CorruptCheckpoint(RuntimeError):

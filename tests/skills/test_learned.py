@@ -99,6 +99,32 @@ def test_learned_policy_gates_and_branches():
     assert np.asarray(theirs[2]).any()  # some given skill succeeds from these states: not a vacuous match
 
 
+def test_grouped_executions_equal_per_skill_ones():
+    """`skill_returns` runs a policy's groups of skills (`skill_groups`) as one vmapped program with a traced
+    id: the same returns, steps, success and final poses as one program per skill with a concrete id."""
+    states = filled(StartSampler(("KeyCorridorGoal-S3R3",), walkers=8, pool_size=32, size=7),
+                    jax.random.PRNGKey(5)).pool
+    net = SkillNet(goto_ids(LIB))
+    pol = LearnedPolicy(LIB, net, net.init(jax.random.PRNGKey(1)))
+    for policy, ids in ((OraclePolicy(LIB), None), (pol, (net.skills[1], 5, 9, 12))):
+        runs = [jax.jit(lambda st, g=g: skill_returns(st, policy, LIB, 0.99, poses=True, skills=ids, grouped=g))(states)
+                for g in (True, False)]
+        for a, b in zip(*runs, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        assert np.asarray(runs[0][2]).any() and not np.asarray(runs[0][2]).all()  # not a vacuous match
+    assert [g for g, _ in pol.groups()] == [(i,) for i in net.skills] + [
+        tuple(i for i in range(len(LIB)) if i not in net.skills)]
+
+    class Partial:  # a policy whose groups leave a skill out
+        gated = OraclePolicy(LIB).gated
+        groups = lambda self: [((0, 1), OraclePolicy(LIB))]
+
+    from vfs_jax.rl.policy_eval import skill_groups
+
+    with pytest.raises(ValueError, match=r"omit skill ids \[2\]"):
+        skill_groups(Partial(), (0, 1, 2))
+
+
 def test_trace_matches_the_execution():
     s = ENV.reset(jax.random.PRNGKey(3))
     for i in range(len(LIB)):

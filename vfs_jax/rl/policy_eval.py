@@ -26,18 +26,44 @@ from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
 from vfs_jax.vfs import skill_obs
 
 
-def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bool = False, skills=None):
+def skill_groups(policy, ids) -> list[tuple[tuple[int, ...], object]]:
+    """[(ids, policy)]: the skills of `ids` that one vmapped execution serves (a traced skill id, so one
+    while loop is compiled per group rather than per skill), each with the policy that runs them. A policy
+    may say which of its skills share a program (`policy.groups()`, e.g. the oracle's all, a learned
+    policy's GoTo skills and its given ones); without it every skill runs alone with a concrete id."""
+    groups = getattr(policy, "groups", None)
+    if groups is None:
+        return [((i,), policy) for i in ids]
+    out = [(tuple(i for i in ids if i in g), p) for g, p in groups()]
+    missing = set(ids) - {i for g, _ in out for i in g}
+    if missing:
+        raise ValueError(f"skill_groups: the policy's groups omit skill ids {sorted(missing)}")
+    return [(g, p) for g, p in out if g]
+
+
+def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bool = False, skills=None,
+                  grouped: bool = True):
     """(returns, steps, success), each [n, k]: every skill executed from every state of a batch (the
     episode budget reset, so only tau limits a skill). `trace=True` adds the executions' per-step
     records, each [n, k, tau] (`execute(..., trace=True)`) and `already` [n, k]; `poses=True` (without
     trace) adds int32[n, k, 3], the agent's final (x, y, dir). `skills`: only these skill ids (k of
-    them, in this order; default all of the library's)."""
-    rets, steps, succ, recs, already, final = [], [], [], [], [], []
+    them, in this order; default all of the library's). `grouped=False` runs every skill alone with a
+    concrete id (`skill_groups`; the same results, one program per skill)."""
+    ids = tuple(range(len(library))) if skills is None else tuple(int(i) for i in skills)
     mode = "scan" if trace else "while"
-    for i in range(len(library)) if skills is None else skills:  # concrete ids: a mixed policy traces only i's branch
-        run = lambda s: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, policy, library, mode, trace)
-        out = jax.vmap(run)(states)
-        res, rec = out if trace else (out, None)
+    groups = skill_groups(policy, ids) if grouped else [((i,), policy) for i in ids]
+    cols = {}
+    for g, pol in groups:
+        one = lambda s, i, pol=pol: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, pol, library, mode, trace)
+        if len(g) == 1:  # a concrete id: a mixed policy traces only that skill's branch
+            outs = [jax.vmap(lambda s, i=g[0]: one(s, i))(states)]
+        else:
+            both = jax.vmap(lambda i: jax.vmap(lambda s: one(s, i))(states))(jnp.asarray(g, jnp.int32))
+            outs = [jax.tree.map(lambda x, j=j: x[j], both) for j in range(len(g))]
+        cols.update(zip(g, outs, strict=True))
+    rets, steps, succ, recs, already, final = [], [], [], [], [], []
+    for i in ids:
+        res, rec = cols[i] if trace else (cols[i], None)
         g = jnp.where(res.ran, jnp.float32(gamma) ** res.steps.astype(jnp.float32), 1.0)
         rets.append(jnp.where(res.success, g, 0.0))
         steps.append(res.steps)

@@ -117,6 +117,13 @@ class LearnedPolicy:
     def gated(self) -> tuple[bool, ...]:
         return tuple(i not in self.net.skills for i in range(len(self.library)))
 
+    def groups(self):
+        """For `policy_eval.skill_groups`: each learned skill alone (measured: five GoTo skills in one
+        vmapped program ran 1.6x slower at batch 32, for 2 s less compile), the given ones in one program
+        (the same run time, 7 s less compile)."""
+        given = tuple(i for i in range(len(self.library)) if i not in self.net.skills)
+        return [((i,), self) for i in self.net.skills] + [(given, oracle.OraclePolicy(self.library))]
+
     def _slot(self, skill):
         table = np.full(len(self.library), -1, np.int32)
         table[list(self.net.skills)] = np.arange(self.net.n)

@@ -207,6 +207,10 @@ class OraclePolicy:
     def gated(self) -> tuple[bool, ...]:
         return (True,) * len(self.library)
 
+    def groups(self):
+        """Every skill in one program (`policy_eval.skill_groups`): the map is the same BFS for any id."""
+        return [(tuple(range(len(self.library))), self)]
+
     def begin(self, state, skill):
         p = library_arrays(self.library)
         return policy_layers(state, param(p, "kind", skill), param(p, "obj", skill), int(p["tau"].max()))
