@@ -21,7 +21,7 @@ from experiments import runinfo
 from vfs_jax import shard
 from vfs_jax.repr.critics import LearnedCritics
 from vfs_jax.rl.actor_critic import A2C, A2CConfig
-from vfs_jax.rl.policy_eval import CriticConfig, CriticTrainer
+from vfs_jax.rl.policy_eval import NEGATIVE_NORMS, CriticConfig, CriticTrainer
 from vfs_jax.run import Ahead, Run, run_chunks, write_json
 from vfs_jax.skills import default_library
 from vfs_jax.skills.bundle import BEFORE_OPTIONS, load_skills, save_skills  # noqa: F401 - load_skills is this entry point's API
@@ -29,6 +29,9 @@ from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
 from vfs_jax.skills.starts import TASKS, StartSampler, compiled, filled
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+# CriticConfig fields added after runs were written, with their defaults: a run folder's config holds one
+# only where it differs, so the folders written before keep resuming
+CRITIC_ADDED = {"negative_norm": "pooled"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +123,9 @@ def train_critics(p: Preset, out: pathlib.Path, key, ct: CriticTrainer, policy_p
     # an option enters the config only where it differs from what folders written before it hold, so those
     # folders keep resuming as they were
     net.update({f: getattr(critics, f) for f, old in BEFORE_OPTIONS.items() if getattr(critics, f) != old})
-    run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": dataclasses.asdict(p.critic),
+    # likewise a CriticConfig field added later enters only where it differs from its default
+    critic = {k: v for k, v in dataclasses.asdict(p.critic).items() if not (k in CRITIC_ADDED and v == CRITIC_ADDED[k])}
+    run = Run(out / "critics", {"preset": p.name, "tasks": p.tasks, "critic": critic,
                                 "chunks": p.critic_chunks, "goto_chunks": p.goto_chunks, "net": net})
     init_fn, jitted_chunk, step = _jitted(ct)
     k_pool, k_init = jax.random.split(key)
@@ -150,6 +155,9 @@ def main(argv=None):
     ap.add_argument("--negative-map", action=argparse.BooleanOptionalAction, default=True,
                     help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
                          "the skill (CriticConfig.negative_coef = 1; on by default, --no-negative-map for off)")
+    ap.add_argument("--negative-norm", choices=NEGATIVE_NORMS, default="pooled",
+                    help="the negative map loss as one mean over all (state, skill) pairs (pooled), or each "
+                         "skill's own mean (per_skill: rare failures of one skill weigh as much as another's)")
     ap.add_argument("--colour-match", action=argparse.BooleanOptionalAction, default=True,
                     help="the critics' cells also embed whether they have the carried object's colour "
                          "(LearnedCritics.colour_match: a key opens the door of its colour; on by default since "
@@ -172,6 +180,7 @@ def main(argv=None):
         raise SystemExit("--critic-net per-skill needs --passable given (one passable map per network is not built)")
     if a.negative_map:
         p = dataclasses.replace(p, critic=dataclasses.replace(p.critic, negative_coef=1.0))
+    p = dataclasses.replace(p, critic=dataclasses.replace(p.critic, negative_norm=a.negative_norm))
     out = pathlib.Path(a.out or f"runs/skills/{p.name}")
     results = pathlib.Path(a.results) if a.results else (out / "results" if a.out and p.name == "smoke"
                                                          else ROOT / p.results)

@@ -255,6 +255,16 @@ def test_reach_maps_give_the_values_and_the_negative_loss_reads_only_zero_return
     np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.9]]), fin)), bce0,
                                rtol=1e-6)
     assert float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.5, 0.9]]), fin)) == 0.0
+    # per-skill means: head 0 fails at 3 poses with BCE b0 each, head 1 at 1 pose with BCE b1
+    logit = jnp.zeros((1, 2, 2, 4, 2, 3)).at[0, 0, 0, 0, 1, 1].set(2.0)  # head 1's launch at its one pose
+    w = jnp.zeros((1, 2, 2, 4, 2)).at[0, 0, 0, :3, 0].set(1.0).at[0, 0, 0, 0, 1].set(1.0)
+    b1 = float(optax.sigmoid_binary_cross_entropy(jnp.float32(2.0), jnp.float32(0)))
+    both = jnp.array([[0.0, 0.0]])
+    np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, both, fin)), (3 * bce0 + b1) / 4, rtol=1e-6)
+    np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, both, fin, per_skill=True)),
+                               (bce0 + b1) / 2, rtol=1e-6)
+    np.testing.assert_allclose(float(CriticTrainer.negative_loss(logit, w, jnp.array([[0.0, 0.5]]), fin, True)),
+                               bce0, rtol=1e-6)  # head 1 succeeded: the mean is over head 0 alone
 
 
 def test_colour_match_bit_marks_the_cells_of_the_carried_colour():

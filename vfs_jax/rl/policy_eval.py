@@ -130,6 +130,9 @@ def exact_labels(states, library):
     return jnp.where(done, 2, jnp.where(can, 1, 0)).astype(jnp.int32)
 
 
+NEGATIVE_NORMS = ("pooled", "per_skill")
+
+
 @dataclass(frozen=True)
 class CriticConfig:
     batch: int = 32
@@ -140,6 +143,7 @@ class CriticConfig:
     aux_coef: float = 0.0  # > 0 adds the model losses on the executions' steps (measured worse early: see docs)
     achieved_coef: float = 1.0  # weight of the map losses from the executions' outcomes (CriticTrainer.loss)
     negative_coef: float = 0.0  # > 0: `negative_loss`, where a return of 0 rules out every reachable pose
+    negative_norm: str = "pooled"  # its mean over all (state, skill) pairs, or "per_skill": each skill's own mean
 
     def __post_init__(self):
         checks.positive_ints(self, "batch", "updates_per_chunk", "refresh_every")
@@ -148,6 +152,8 @@ class CriticConfig:
         for name in ("aux_coef", "achieved_coef", "negative_coef"):
             if getattr(self, name) < 0:
                 raise ValueError(f"CriticConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.negative_norm not in NEGATIVE_NORMS:
+            raise ValueError(f"CriticConfig.negative_norm must be one of {NEGATIVE_NORMS}, got {self.negative_norm!r}")
 
 
 @struct.dataclass
@@ -208,7 +214,7 @@ class CriticTrainer:
         return ach + lau + end
 
     @staticmethod
-    def negative_loss(logit, reach_w, target, has_final):
+    def negative_loss(logit, reach_w, target, has_final, per_skill: bool = False):
         """BCE towards 0 of `achieved` and `launch` at every pose an execution could reach (weights
         `reach_w` [n, W, H, 4, k], `LearnedCritics.reach_maps`) for the (state, skill) pairs whose return
         is 0: had any of those poses achieved the skill or launched it, the execution would have
@@ -216,12 +222,19 @@ class CriticTrainer:
         them all (a stray launch probability anywhere gave Drop(key) false values with nothing carried).
         `achieved` counts only for skills without a final action (`has_final` bool[k]: a GoTo succeeds by
         arriving), `launch` only for skills with one: "already achieved" elsewhere than at the start pose
-        says nothing about a skill that must act (a Drop that cannot run does not walk to a key it faces)."""
+        says nothing about a skill that must act (a Drop that cannot run does not walk to a key it faces).
+        `per_skill`: the mean of each skill's own weighted mean (over the skills with a return of 0 in the
+        batch), so a skill whose failures are rare (GoTo(door) with only a locked door and no key) weighs
+        as much as one that fails often; else one weighted mean over all pairs."""
         w = reach_w * (target == 0)[:, None, None, None, :]
         fin = jnp.asarray(has_final)
         channel = jnp.stack([~fin, fin], axis=-1).astype(jnp.float32)  # [k, 2]: achieved, launch
         bce = (optax.sigmoid_binary_cross_entropy(logit[..., :2], jnp.zeros_like(logit[..., :2])) * channel).sum(-1)
-        return (w * bce).sum() / jnp.maximum(w.sum(), 1.0)
+        if not per_skill:
+            return (w * bce).sum() / jnp.maximum(w.sum(), 1.0)
+        num, den = (w * bce).sum(axis=(0, 1, 2, 3)), w.sum(axis=(0, 1, 2, 3))  # [k]
+        seen = den > 0
+        return jnp.where(seen, num / jnp.where(seen, den, 1.0), 0.0).sum() / jnp.maximum(seen.sum(), 1)
 
     def loss(self, params, obs, target, rec, success=None, final=None):
         """MSE of V at the agent's pose against the return, plus `achieved_coef` x `map_loss`."""
@@ -235,7 +248,8 @@ class CriticTrainer:
         if self.cfg.negative_coef:
             reach_w = jax.vmap(lambda o: self.critics.reach_maps(params, o))(obs)
             has_final = library_arrays(self.critics.library)["final"] >= 0
-            loss = loss + self.cfg.negative_coef * self.negative_loss(logit, reach_w, target, has_final)
+            loss = loss + self.cfg.negative_coef * self.negative_loss(logit, reach_w, target, has_final,
+                                                                      self.cfg.negative_norm == "per_skill")
         if self.cfg.aux_coef:
             loss = loss + self.cfg.aux_coef * model_loss(logit, rec, library_arrays(self.critics.library)["navigates"])
         return loss, jnp.abs(err).mean(0)
