@@ -130,6 +130,11 @@ def evaluate(p, policy, critics, cparams, key, lo=None, hi=None, measure=None) -
             thresholds=[float(lo[j]), float(hi[j])],
             per_task_success={t: [float(r["succ"][task == i, j].mean()), float(r["osucc"][task == i, j].mean())]
                               for i, t in enumerate(p.tasks)},
+            # where the critic's misses are: its accuracy and confusion on each task's states
+            per_task_critic={t: {"accuracy": float((cls[task == i, j] == r["labels"][task == i, j]).mean()),
+                                 "confusion": np.bincount(3 * r["labels"][task == i, j] + cls[task == i, j],
+                                                          minlength=9).reshape(3, 3).tolist()}
+                             for i, t in enumerate(p.tasks)},
         )
         skills[sk.name] = row
     rng = np.random.default_rng(0)

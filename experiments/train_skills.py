@@ -155,9 +155,10 @@ def main(argv=None):
     ap.add_argument("--negative-map", action=argparse.BooleanOptionalAction, default=True,
                     help="critics also learn, from every return of 0, that no reachable pose achieves or launches "
                          "the skill (CriticConfig.negative_coef = 1; on by default, --no-negative-map for off)")
-    ap.add_argument("--negative-norm", choices=NEGATIVE_NORMS, default="pooled",
-                    help="the negative map loss as one mean over all (state, skill) pairs (pooled), or each "
-                         "skill's own mean (per_skill: rare failures of one skill weigh as much as another's)")
+    ap.add_argument("--negative-norm", choices=NEGATIVE_NORMS, default="per_skill",
+                    help="the negative map loss as each skill's own mean (per_skill, the default since session "
+                         "19: rare failures of one skill weigh as much as another's), or one mean over all "
+                         "(state, skill) pairs (pooled, the critics before it)")
     ap.add_argument("--colour-match", action=argparse.BooleanOptionalAction, default=True,
                     help="the critics' cells also embed whether they have the carried object's colour "
                          "(LearnedCritics.colour_match: a key opens the door of its colour; on by default since "

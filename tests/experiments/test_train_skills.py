@@ -32,6 +32,8 @@ def test_smoke_end_to_end(smoke_out):
         assert m["skills"][name]["tested"] is False  # no task holds a box
     row = m["skills"]["GoTo(door)"]
     assert row["tested"] and 0 <= row["success"] <= 1 and 0 <= row["critic_accuracy"] <= 1
+    per = row["per_task_critic"]["KeyCorridorGoal-S3R3"]  # one task: its breakdown is the whole
+    assert per["accuracy"] == row["critic_accuracy"] and per["confusion"] == row["critic_confusion"]
     assert {"goto_s", "critics_s", "eval_s", "wall_s"} <= set(m)
     assert (tmp_path / "results" / "calibration.png").stat().st_size > 0
     assert (tmp_path / "results" / "curves.png").stat().st_size > 0
