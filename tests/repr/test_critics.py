@@ -93,13 +93,17 @@ def test_fit_thresholds_splits_adjacent_classes_and_keeps_defaults():
     rng = np.random.default_rng(0)
     lab = rng.integers(0, 3, (400, 3))
     lab[:, 1] = 0  # a skill that never runs (a box skill): its defaults stay
-    lab[:, 2] = np.where(lab[:, 2] == 1, 2, lab[:, 2])  # no runnable examples: both splits undetermined
+    lab[:, 2] = np.where(lab[:, 2] == 1, 2, lab[:, 2])  # never runnable (Drop(ball)): achieved or not runnable
     v = np.where(lab == 2, 0.999, np.where(lab == 1, 0.9, 0.02)) + rng.normal(0, 0.003, lab.shape)
+    v[:, 2] = np.where(lab[:, 2] == 2, 0.992, v[:, 2])  # achieved read just under the default hi (0.995)
     lo, hi = fit_thresholds(v, lab, (0.3, 0.995))
     assert 0.03 < lo[0] < 0.89 and 0.91 < hi[0] < 0.99  # between the clusters, not at the defaults
     assert np.asarray(classify(jnp.asarray(v[:, 0]), lo[0], hi[0])).tolist() == lab[:, 0].tolist()
     assert (lo[1], hi[1]) == (np.float32(0.3), np.float32(0.995))
-    assert (lo[2], hi[2]) == (np.float32(0.3), np.float32(0.995))
+    # one cut between not runnable and achieved, so "runnable" is never read: every label right
+    assert lo[2] == hi[2] and 0.03 < hi[2] < 0.99
+    assert np.asarray(classify(jnp.asarray(v[:, 2]), lo[2], hi[2])).tolist() == lab[:, 2].tolist()
+    assert (np.asarray(classify(jnp.asarray(v[:, 2]), 0.3, 0.995)) == 1).any()  # the defaults misread them
 
 
 def test_values_at_the_agent_equal_the_value_maps():

@@ -73,12 +73,20 @@ def best_split(v, y, default: float, min_count: int) -> float:
 def fit_thresholds(v_hat, labels, default: tuple[float, float], min_count: int = 10):
     """Per-skill (lo, hi), each float32[k], fitted to `v_hat` [n, k] against `labels` [n, k] (2 / 1 / 0,
     e.g. `classify` of the training returns): `hi` splits achieved from runnable, `lo` runnable from
-    not runnable, each with the fewest errors between the two classes it separates. A split with fewer
-    than `min_count` examples on a side, or an inverted pair, keeps `default`."""
+    not runnable, each with the fewest errors between the two classes it separates. A skill that is never
+    runnable in the training states (fewer than `min_count`; Drop(ball) in the maze tasks: the ball is never
+    carried) but both achieved and not runnable gets one cut between those two, lo = hi, so the reading never
+    says runnable (before session 19 it kept the default hi, 0.995, and read values of 0.99 that were
+    achieved as runnable). Any other split with fewer than `min_count` examples on a side, or an inverted
+    pair, keeps `default`."""
     v_hat, labels = np.asarray(v_hat, np.float64), np.asarray(labels)
     lo, hi = np.empty(v_hat.shape[1]), np.empty(v_hat.shape[1])
     for j in range(v_hat.shape[1]):
         v, c = v_hat[:, j], labels[:, j]
+        if (c == 1).sum() < min_count and (c == 2).sum() >= min_count and (c == 0).sum() >= min_count:
+            ends = c != 1
+            lo[j] = hi[j] = best_split(v[ends], c[ends] == 2, default[1], min_count)
+            continue
         up, down = c >= 1, c <= 1
         hi[j] = best_split(v[up], c[up] == 2, default[1], min_count)
         lo[j] = best_split(v[down], c[down] == 1, default[0], min_count)
