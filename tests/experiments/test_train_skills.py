@@ -46,7 +46,8 @@ def test_learned_skills_load_and_drive_the_scripted_policy(smoke_out):
     z = sk.critics(sk.critic_params, skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0))))
     assert z.shape == (13,)
     lo, hi = sk.thresholds
-    assert lo.shape == hi.shape == (13,) and np.all((0 <= lo) & (lo < hi) & (hi <= 1.0 + 1e-6))
+    # lo == hi for a skill never runnable in the training states (`fit_thresholds`: it never reads runnable)
+    assert lo.shape == hi.shape == (13,) and np.all((0 <= lo) & (lo <= hi) & (hi <= 1.0 + 1e-6))
     r = run_task("KeyCorridorGoal-S3R3", 4, policy=sk.policy, critics=sk.embed(), thresholds=sk.thresholds)
     assert r["episodes"] == 4 and 0.0 <= r["success"] <= 1.0
     with pytest.raises(FileNotFoundError, match="run `python -m experiments.train_skills"):

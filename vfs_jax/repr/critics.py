@@ -74,16 +74,16 @@ def fit_thresholds(v_hat, labels, default: tuple[float, float], min_count: int =
     """Per-skill (lo, hi), each float32[k], fitted to `v_hat` [n, k] against `labels` [n, k] (2 / 1 / 0,
     e.g. `classify` of the training returns): `hi` splits achieved from runnable, `lo` runnable from
     not runnable, each with the fewest errors between the two classes it separates. A skill that is never
-    runnable in the training states (fewer than `min_count`; Drop(ball) in the maze tasks: the ball is never
-    carried) but both achieved and not runnable gets one cut between those two, lo = hi, so the reading never
-    says runnable (before session 19 it kept the default hi, 0.995, and read values of 0.99 that were
+    runnable in the training states (not once; Drop(ball) in the maze tasks: the ball is never carried) but
+    both achieved and not runnable (>= `min_count` each) gets one cut between those two, lo = hi, so the
+    reading never says runnable (before session 19 it kept the default hi, 0.995, and read values of 0.99 that were
     achieved as runnable). Any other split with fewer than `min_count` examples on a side, or an inverted
     pair, keeps `default`."""
     v_hat, labels = np.asarray(v_hat, np.float64), np.asarray(labels)
     lo, hi = np.empty(v_hat.shape[1]), np.empty(v_hat.shape[1])
     for j in range(v_hat.shape[1]):
         v, c = v_hat[:, j], labels[:, j]
-        if (c == 1).sum() < min_count and (c == 2).sum() >= min_count and (c == 0).sum() >= min_count:
+        if not (c == 1).any() and (c == 2).sum() >= min_count and (c == 0).sum() >= min_count:
             ends = c != 1
             lo[j] = hi[j] = best_split(v[ends], c[ends] == 2, default[1], min_count)
             continue
