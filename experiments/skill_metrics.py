@@ -94,6 +94,11 @@ def training_thresholds(policy, critics, cparams, states, n: int = 2000, measure
     return fit_thresholds(r["v_hat"], labels, exact)
 
 
+def _confusion(labels, cls) -> list:
+    """3 x 3 counts: exact label (0 not runnable, 1 runnable, 2 achieved) x the critic's reading."""
+    return np.bincount(3 * labels + cls, minlength=9).reshape(3, 3).tolist()
+
+
 def evaluate(p, policy, critics, cparams, key, lo=None, hi=None, measure=None) -> dict:
     """Held-out measurements (module docstring); the three-way reading uses (lo, hi), by default the
     critics' exact-class midpoints. The held-out pool has the training pool's shape where the preset's
@@ -126,14 +131,13 @@ def evaluate(p, policy, critics, cparams, key, lo=None, hi=None, measure=None) -
             critic_mae_return=float(np.abs(r["v_hat"][:, j] - r["ret"][:, j]).mean()),
             critic_mae_exact=float(np.abs(r["v_hat"][:, j] - r["exact"][:, j]).mean()),
             critic_accuracy=float((cls[:, j] == r["labels"][:, j]).mean()),
-            critic_confusion=np.bincount(3 * r["labels"][:, j] + cls[:, j], minlength=9).reshape(3, 3).tolist(),
+            critic_confusion=_confusion(r["labels"][:, j], cls[:, j]),
             thresholds=[float(lo[j]), float(hi[j])],
             per_task_success={t: [float(r["succ"][task == i, j].mean()), float(r["osucc"][task == i, j].mean())]
                               for i, t in enumerate(p.tasks)},
             # where the critic's misses are: its accuracy and confusion on each task's states
             per_task_critic={t: {"accuracy": float((cls[task == i, j] == r["labels"][task == i, j]).mean()),
-                                 "confusion": np.bincount(3 * r["labels"][task == i, j] + cls[task == i, j],
-                                                          minlength=9).reshape(3, 3).tolist()}
+                                 "confusion": _confusion(r["labels"][task == i, j], cls[task == i, j])}
                              for i, t in enumerate(p.tasks)},
         )
         skills[sk.name] = row

@@ -26,12 +26,13 @@ from vfs_jax.skills.starts import DYNAMICS, Starts, StartSampler
 from vfs_jax.vfs import skill_obs
 
 
-def skill_groups(policy, ids) -> list[tuple[tuple[int, ...], object]]:
+def skill_groups(policy, ids, grouped: bool = True) -> list[tuple[tuple[int, ...], object]]:
     """[(ids, policy)]: the skills of `ids` that one vmapped execution serves (a traced skill id, so one
     while loop is compiled per group rather than per skill), each with the policy that runs them. A policy
     may say which of its skills share a program (`policy.groups()`, e.g. the oracle's all, a learned
-    policy's GoTo skills and its given ones); without it every skill runs alone with a concrete id."""
-    groups = getattr(policy, "groups", None)
+    policy's GoTo skills and its given ones); without it, or with `grouped=False`, every skill runs alone
+    with a concrete id."""
+    groups = getattr(policy, "groups", None) if grouped else None
     if groups is None:
         return [((i,), policy) for i in ids]
     out = [(tuple(i for i in ids if i in g), p) for g, p in groups()]
@@ -51,7 +52,7 @@ def skill_returns(states, policy, library, gamma, trace: bool = False, poses: bo
     concrete id (`skill_groups`; the same results, one program per skill)."""
     ids = tuple(range(len(library))) if skills is None else tuple(int(i) for i in skills)
     mode = "scan" if trace else "while"
-    groups = skill_groups(policy, ids) if grouped else [((i,), policy) for i in ids]
+    groups = skill_groups(policy, ids, grouped)
     cols = {}
     for g, pol in groups:
         one = lambda s, i, pol=pol: execute(DYNAMICS, s.replace(step_count=jnp.int32(0)), i, pol, library, mode, trace)
