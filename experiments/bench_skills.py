@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 import envs.maze as M
 from experiments import runinfo
+from vfs_jax import chunks
 from vfs_jax.skills import OraclePolicy, default_library, execute, oracle, reference
 from vfs_jax.skills.scripted import scripted_choice
 
@@ -28,9 +29,12 @@ ORACLES = {"fast": (oracle.exact_values, OraclePolicy),
            "learned": None}  # learned critics for Z(s) and learned GoTo policies (`_learned`)
 
 
-def _learned(lib, skills_dir=None):
+def _learned(lib, skills_dir=None, chunk=None):
     """(values(s, lib), policy, lo, hi) of the learned skills: trained params from a train_skills folder,
-    or fresh ones (the cost does not depend on the values of the params)."""
+    or fresh ones (the cost does not depend on the values of the params); `chunk`: the states per chunk of
+    the critics' and the GoTo maps' batch (`vfs_jax.chunks`; None: the backend's default, 0: none)."""
+    import dataclasses
+
     from vfs_jax.repr.critics import LearnedCritics
     from vfs_jax.skills.learned import LearnedPolicy, SkillNet, goto_ids
     from vfs_jax.vfs import skill_obs
@@ -44,15 +48,15 @@ def _learned(lib, skills_dir=None):
         critics, net = LearnedCritics(lib), SkillNet(goto_ids(lib))
         cp, policy = critics.init(jax.random.PRNGKey(0)), LearnedPolicy(lib, net, net.init(jax.random.PRNGKey(1)))
         lo, hi = critics.thresholds
-    return (lambda s, _: critics(cp, skill_obs(s))), policy, lo, hi
+    return (lambda s, _: critics(cp, skill_obs(s), chunk)), dataclasses.replace(policy, chunk=chunk), lo, hi
 
 
 def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, which: str = "fast",
-          skills_dir=None) -> dict:
+          skills_dir=None, chunk=None) -> dict:
     env = M.make(name)
     lib = default_library()
     if which == "learned":
-        exact_values, policy, lo, hi = _learned(lib, skills_dir)
+        exact_values, policy, lo, hi = _learned(lib, skills_dir, chunk)
     else:
         exact_values, policy_cls = ORACLES[which]
         policy, lo, hi = policy_cls(lib), 0.0, 1.0
@@ -85,7 +89,8 @@ def bench(name: str, batch: int, transitions: int, mode: str, repeats: int = 3, 
         times.append(time.perf_counter() - t0)
     t = statistics.median(times)
     return {"env": name, "batch": batch, "mode": mode, "oracle": which, "transitions_per_s": batch * transitions / t,
-            "low_level_steps_per_s": int(low) / t, "compile_s": compile_s}
+            "low_level_steps_per_s": int(low) / t, "compile_s": compile_s,
+            "chunk": chunks.resolve(chunk) if which == "learned" else None}
 
 
 def main(argv=None):
@@ -96,6 +101,9 @@ def main(argv=None):
     p.add_argument("--oracles", default="fast", help="comma list of " + ", ".join(ORACLES))
     p.add_argument("--target", type=int, default=20000, help="transitions per timed call")
     p.add_argument("--json", default=None)
+    p.add_argument("--chunks", default="auto", help="comma list of chunk sizes for --oracles learned (states "
+                                                     "per chunk of the critics' and GoTo maps' batch; 0: one "
+                                                     "wide vmap; auto: the backend's default)")
     p.add_argument("--skills", default=None, help="train_skills --out folder for --oracles learned (default: "
                                                    "fresh params, same cost)")
     a = p.parse_args(argv)
@@ -105,16 +113,22 @@ def main(argv=None):
     bad = [o for o in a.oracles.split(",") if o not in ORACLES]
     if bad:
         raise SystemExit(f"--oracles: unknown {bad}; choose from {list(ORACLES)}")
-    print("| env | batch | mode | oracle | SMDP transitions/s | low-level steps/s | compile s |\n"
-          "|---|---|---|---|---|---|---|")
+    try:
+        sizes = [None if c == "auto" else chunks.resolve(int(c)) for c in a.chunks.split(",")]
+    except ValueError as e:
+        raise SystemExit(f"--chunks: {e}") from None
+    print("| env | batch | mode | oracle | chunk | SMDP transitions/s | low-level steps/s | compile s |\n"
+          "|---|---|---|---|---|---|---|---|")
     for name in a.envs.split(","):
         for b in (int(x) for x in a.batches.split(",")):
             for mode in a.modes.split(","):
-                for which in a.oracles.split(","):
-                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills)
+                for which, chunk in [(w, c) for w in a.oracles.split(",") for c in (sizes if w == "learned" else [None])]:
+                    r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills,
+                              chunk=chunk)
                     rows.append(r)
-                    print(f"| {name} | {b} | {mode} | {which} | {r['transitions_per_s']:,.0f} "
-                          f"| {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)
+                    print(f"| {name} | {b} | {mode} | {which} | {r['chunk'] if r['chunk'] is not None else '-'} "
+                          f"| {r['transitions_per_s']:,.0f} | {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |",
+                          flush=True)
                 runinfo.write_json(a.json, {**info, "rows": rows})  # after every row: a run cut short keeps them
     return rows
 

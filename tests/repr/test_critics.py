@@ -314,3 +314,18 @@ def test_per_skill_critics_are_independent_networks():
     assert norms[j] > 0 and np.all(norms[np.arange(k) != j] == 0)
     with pytest.raises(ValueError, match="per_skill needs passable='given'"):
         LearnedCritics(LIB, per_skill=True)
+
+
+def test_chunked_z_equals_one_wide_vmap():
+    """Z(s) of a batch in chunks (`vfs_jax.chunks`, the CPU default) is the one-vmap value bit for bit, as a
+    batch call and under an outer vmap; with `tol=None` (differentiable) there is no chunking."""
+    c = LearnedCritics(LIB)
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(2)))
+    obs = skill_obs(_states(32, seed=3))
+    plain = np.asarray(jax.jit(lambda o: c(params, o, 0))(obs))
+    assert plain.std() > 0.01  # values that differ between states: not a vacuous match
+    for size in (5, 16):
+        np.testing.assert_array_equal(np.asarray(jax.jit(lambda o, s=size: c(params, o, s))(obs)), plain)
+        np.testing.assert_array_equal(np.asarray(jax.jit(jax.vmap(lambda o, s=size: c(params, o, s)))(obs)), plain)
+    g = jax.grad(lambda p: LearnedCritics(LIB, tol=None)(p, obs).sum())(params)  # grad still goes through
+    assert any(float(jnp.abs(x).sum()) > 0 for x in jax.tree.leaves(g))

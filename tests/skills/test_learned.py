@@ -164,3 +164,23 @@ def test_skillnet_rejects_bad_config():
         SkillNet(())
     with pytest.raises(ValueError, match="SkillNet.tau"):
         SkillNet((0,), tau=0)
+
+
+def test_chunked_goto_maps_give_the_same_executions():
+    """`LearnedPolicy.chunk`: the GoTo maps of a vmapped batch computed a few states at a time give the
+    same executions (steps, success, final state) as one wide vmap."""
+    net = SkillNet(goto_ids(LIB))
+    params = jax.tree.map(lambda x: x * 3.0, net.init(jax.random.PRNGKey(3)))
+    states = ENV.reset_batch(jax.random.PRNGKey(6), 12)
+    ids = jnp.asarray([net.skills[i % net.n] if i % 3 else 9 for i in range(12)], jnp.int32)  # GoTo and a given one
+
+    def run(chunk):
+        pol = LearnedPolicy(LIB, net, params, chunk)
+        return jax.jit(jax.vmap(lambda s, o: execute(ENV, s, o, pol, LIB)))(states, ids)
+
+    plain = run(0)
+    assert len(set(np.asarray(plain.steps).tolist())) > 2  # executions that differ: not a vacuous match
+    for chunk in (5, 16):
+        for a, b in zip(jax.tree.leaves(run(chunk)), jax.tree.leaves(plain), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert LearnedPolicy(LIB, net, params, 5) != LearnedPolicy(LIB, net, params, 0)  # a static field of the jit key

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
+from vfs_jax.chunks import chunked
 from vfs_jax.nets import PerSkillMaps, PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
@@ -221,7 +222,12 @@ class LearnedCritics:
     def _one(self, params, obs: SkillObs) -> jax.Array:
         return self.at_agent(params, obs)
 
-    def __call__(self, params, obs: SkillObs) -> jax.Array:
-        return over_leading(lambda o: self._one(params, o), obs, 3, lambda o: o.image)
+    def __call__(self, params, obs: SkillObs, chunk: int | None = None) -> jax.Array:
+        """float32[..., k]: Z(s) of one observation or a batch. With the early stop (`tol` set: inference,
+        no reverse-mode gradient) a batch, or a `vmap` over single observations, runs `chunk` states at a
+        time (`vfs_jax.chunks`; None: the backend's default, 0: one wide vmap); the values do not depend
+        on it. `tol=None` keeps the plain vmap, which `jax.grad` goes through."""
+        one = self._one if self.tol is None else chunked(self._one, chunk)
+        return over_leading(lambda o: one(params, o), obs, 3, lambda o: o.image)
 
     aux_loss = staticmethod(zero_loss)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
+from vfs_jax.chunks import chunked
 from vfs_jax.nets import NAV_ACTIONS, PoseMaps, agent_pose, blank_agent, value_iteration
 from vfs_jax.skills import oracle
 from vfs_jax.skills.library import Skill
@@ -103,15 +104,17 @@ class LearnedPolicy:
     library: tuple[Skill, ...]
     net: SkillNet
     params: object = None  # the SkillNet params (a pytree; pass as a jit argument through `with_params`)
+    chunk: int | None = None  # `begin`'s map under vmap, this many states at a time (`vfs_jax.chunks`; None: the backend's default)
 
     def __hash__(self):
-        return hash((self.library, self.net))
+        return hash((self.library, self.net, self.chunk))
 
     def __eq__(self, other):
-        return isinstance(other, LearnedPolicy) and (self.library, self.net) == (other.library, other.net)
+        return isinstance(other, LearnedPolicy) and ((self.library, self.net, self.chunk)
+                                                     == (other.library, other.net, other.chunk))
 
     def with_params(self, params) -> "LearnedPolicy":
-        return LearnedPolicy(self.library, self.net, params)
+        return LearnedPolicy(self.library, self.net, params, self.chunk)
 
     @property
     def gated(self) -> tuple[bool, ...]:
@@ -143,7 +146,8 @@ class LearnedPolicy:
         if static is None or static >= 0:
             obs = skill_obs(state)
             slot = jnp.maximum(self._slot(skill), 0) if static is None else static
-            ctx["logits"] = self.net.maps(self.params, obs.image, obs.carrying, slot)["logits"]
+            logits = lambda p, o, i: self.net.maps(p, o.image, o.carrying, i)["logits"]
+            ctx["logits"] = chunked(logits, self.chunk)(self.params, obs, slot)
         return ctx
 
     def act(self, ctx, state, skill):

@@ -1,0 +1,61 @@
+"""Chunked batching: a per-item function whose `vmap` runs a few items at a time (`lax.map(batch_size=)`).
+
+Why: on XLA:CPU the learned skills' per-pose maps of a whole batch (1,024 states x 25 x 25 cells x 4
+directions x 27 outputs: ~280 MB) stream through memory several times per op, while a chunk of 16 states
+stays in the cache. The values are the same item by item (each item is computed by the same function;
+a `while_loop` under `vmap` stops per item), only the order of the work changes. On an accelerator a
+wide batch is what it wants, so the default chunk size there is 0: plain `vmap`.
+
+`chunked(fn, size)` returns a function of one item; under `jax.vmap` (any nesting: the outer axes ride
+along inside each chunk) its batching rule maps over the batched axis in chunks of `size`. It has no
+reverse-mode gradient (`jax.custom_batching.custom_vmap`): use it on inference paths only.
+"""
+
+import jax
+
+CPU_SIZE = 16  # measured in docs/BENCHMARKS.md ("learned SMDP rate, chunked"): 8-32 all help, 16 best
+
+
+def default_size() -> int:
+    """The chunk size for the default backend: `CPU_SIZE` on the CPU, 0 (plain vmap) elsewhere."""
+    return CPU_SIZE if jax.default_backend() == "cpu" else 0
+
+
+def resolve(size: int | None) -> int:
+    """`size`, or the backend's default for None; a negative size is a ValueError."""
+    if size is None:
+        return default_size()
+    if isinstance(size, bool) or int(size) != size or size < 0:
+        raise ValueError(f"chunk size must be an int >= 0 (0: plain vmap) or None (the backend's default), got {size!r}")
+    return int(size)
+
+
+def chunked(fn, size: int | None = None):
+    """`fn` (a function of one item, pytree arguments) whose `vmap` runs `size` items at a time (0: plain
+    vmap; None: `default_size()`). Unbatched arguments (e.g. params) are shared by every chunk."""
+    size = resolve(size)
+    if size == 0:
+        return fn
+
+    def call(*args):
+        leaves, tree = jax.tree.flatten(args)
+        raw = lambda xs: fn(*jax.tree.unflatten(tree, list(xs)))
+
+        @jax.custom_batching.custom_vmap
+        def one(*xs):
+            return raw(xs)
+
+        @one.def_vmap
+        def rule(axis_size, in_batched, *xs):
+            batched = [x for x, b in zip(xs, in_batched, strict=True) if b]
+
+            def item(bs):
+                it = iter(bs)
+                return raw([next(it) if b else x for x, b in zip(xs, in_batched, strict=True)])
+
+            out = jax.vmap(item)(batched) if axis_size <= size else jax.lax.map(item, batched, batch_size=size)
+            return out, jax.tree.map(lambda _: True, out)
+
+        return one(*leaves)
+
+    return call
