@@ -8,7 +8,7 @@
 # PART skills (issue 12): bench_skills_learned_gpu.json (oracle vs learned skills), train_skills --preset full
 #   (results under $OUT/skills_full; checkpoints stay on the machine)
 # PART headline (issues 12, 13, 14): bench_manip_skills (MJX beside C MuJoCo on the host cores, camera
-#   included), train_skills --preset full, then train_maze --preset full with the learned critics and
+#   included), bench_skills oracle vs learned skills (fresh params: the same cost), train_skills --preset full, then train_maze --preset full with the learned critics and
 #   policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
 # PART baselines (issue 17): train_repr --method cpc --preset full (collection + fit), then train_maze --preset
 #   full --repr raw on MultiRoom-N4-S5 (the online baseline: an encoder update per DDQN update); the logs' progress
@@ -48,6 +48,8 @@ case $part in
   headline)
     step "${MANIP_S:-110}" experiments.bench_manip_skills --task Tabletop-O10 --batch 4096 --repeats 2 \
       --json "$out/bench_manip_skills_gpu.json"
+    step "${SKB_S:-50}" experiments.bench_skills --envs MultiRoom-N6 --oracles fast,learned --batches 1024,16384 \
+      --modes while --target 40000 --json "$out/bench_skills_learned_gpu.json"
     step "${TRAIN_S:-300}" experiments.train_skills --preset full --out /tmp/skills_full --results "$out/skills_full"
     cp /tmp/skills_full/goto/history.json "$out/skills_full_goto_history.json" 2>/dev/null
     cp /tmp/skills_full/critics/history.json "$out/skills_full_critics_history.json" 2>/dev/null
