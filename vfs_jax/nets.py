@@ -19,6 +19,7 @@ convolutional, so one network serves every grid (batches pad to the largest grid
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs.maze import constants as C
 
@@ -58,8 +59,19 @@ def shift_front(x: jax.Array) -> jax.Array:
 
 def forward_pose(v: jax.Array) -> jax.Array:
     """[..., W, H, 4]: at pose (x, y, d), v at the pose one step forward, (x + dx_d, y + dy_d, d)."""
-    return jnp.stack([jnp.roll(v[..., d], (-int(dx), -int(dy)), axis=(-2, -1))
-                      for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-1)
+    return jnp.moveaxis(_forward_dm(jnp.moveaxis(v, -1, -3)), -3, -1)
+
+
+# Value iteration and reachability run direction-major ([..., 4, W, H]) inside: each move is then a shift of
+# whole W x H planes (a turn swaps planes), not a strided shuffle of the 4-wide innermost axis. The same
+# elementwise arithmetic in the same order, so the same values; 1.4x faster on the CPU (docs/BENCHMARKS.md).
+def _dm(x):
+    return jnp.moveaxis(x, -1, -3)
+
+
+def _forward_dm(v):
+    return jnp.stack([jnp.roll(v[..., d, :, :], (-int(dx), -int(dy)), axis=(-2, -1))
+                      for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-3)
 
 
 def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None = None, blocked: str = "stay",
@@ -83,14 +95,22 @@ def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None =
         raise ValueError(f"value_iteration: blocked must be 'stay' or 'zero', got {blocked!r}")
     if combine not in ("soft", "max"):
         raise ValueError(f"value_iteration: combine must be 'soft' or 'max', got {combine!r}")
+    a, l, p = _dm(a), _dm(l), _dm(p)
+    if limit is not None:
+        limit = jnp.asarray(limit)
+        if limit.ndim >= 3:
+            limit = _dm(limit)
+        elif limit.ndim:
+            raise ValueError(f"value_iteration: limit must be a scalar or broadcast as [..., W, H, 4], got {limit.shape}")
     join = (lambda x: a + (1 - a) * gamma * x) if combine == "soft" else (lambda x: jnp.maximum(a, gamma * x))
 
-    def nav_q(v):
-        fwd = p * forward_pose(v) + ((1 - p) * v if blocked == "stay" else 0.0)
-        return jnp.stack([jnp.roll(v, 1, axis=-1), jnp.roll(v, -1, axis=-1), fwd], axis=-1)
+    def nav_q(v):  # (left, right, forward), direction-major
+        fwd = p * _forward_dm(v) + ((1 - p) * v if blocked == "stay" else 0.0)
+        return jnp.roll(v, 1, axis=-3), jnp.roll(v, -1, axis=-3), fwd
 
     def body(v, i):
-        new = join(jnp.maximum(l, nav_q(v).max(-1)))
+        left, right, fwd = nav_q(v)
+        new = join(jnp.maximum(l, jnp.maximum(jnp.maximum(left, right), fwd)))
         return (new if limit is None else jnp.where(i < limit, new, v)), None
 
     v = join(l)
@@ -104,7 +124,7 @@ def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None =
 
         v, _, _ = jax.lax.while_loop(lambda c: (c[1] < rounds) & (c[2] > tol), step,
                                      (v, jnp.int32(0), jnp.float32(jnp.inf)))
-    return v, nav_q(v)
+    return jnp.moveaxis(v, -3, -1), jnp.stack([jnp.moveaxis(q, -3, -1) for q in nav_q(v)], axis=-1)
 
 
 def reach(p, pose, gamma, counts: tuple[int, ...], tol: float | None = None):
@@ -116,14 +136,15 @@ def reach(p, pose, gamma, counts: tuple[int, ...], tol: float | None = None):
     same number at every pose, per head). `tol` stops once no entry moved by more than it (no gradient)."""
     x, y, d = pose
     vecs = [(int(dx), int(dy)) for dx, dy in C.DIR_TO_VEC]
+    p = _dm(p)
 
-    def step(dm):
+    def step(dm):  # direction-major
         moved = p * dm  # leaving each pose forward
-        fwd = jnp.stack([jnp.roll(moved[..., k], vecs[k], axis=(-2, -1)) for k in range(4)], axis=-1)
-        turn = jnp.maximum(jnp.roll(dm, 1, axis=-1), jnp.roll(dm, -1, axis=-1))
+        fwd = jnp.stack([jnp.roll(moved[..., k, :, :], vecs[k], axis=(-2, -1)) for k in range(4)], axis=-3)
+        turn = jnp.maximum(jnp.roll(dm, 1, axis=-3), jnp.roll(dm, -1, axis=-3))
         return jnp.maximum(dm, gamma * jnp.maximum(fwd, turn))
 
-    dm = jnp.zeros(p.shape, jnp.float32).at[x, y, d].set(1.0)
+    dm = jnp.zeros(p.shape, jnp.float32).at[d, x, y].set(1.0)
     out, done, delta = [], 0, jnp.float32(jnp.inf)
     for n in counts:
         if n > done and tol is None:
@@ -137,7 +158,7 @@ def reach(p, pose, gamma, counts: tuple[int, ...], tol: float | None = None):
             dm, _, delta = jax.lax.while_loop(lambda c: (c[1] < n - done) & (c[2] > tol), body,
                                               (dm, jnp.int32(0), delta))
         done = max(done, n)
-        out.append(dm)
+        out.append(jnp.moveaxis(dm, -3, -1))
     return out
 
 
@@ -210,6 +231,48 @@ class PoseMaps(nn.Module):
         bias = lambda key, shape, dtype=jnp.float32: jnp.tile(jnp.array([-4.0, -4.0, 0.0], dtype), k)
         out = nn.Dense(3 * k, name="out", bias_init=bias)(z)
         return out.reshape(out.shape[:-1] + (k, 3))  # [..., W, H, 4, heads, 3]
+
+
+def pose_hidden(module: PoseMaps, params, image, carrying, skill=None) -> jax.Array:
+    """float32[W, H, 4, hidden]: `module`'s per-pose hidden layer (after its last ReLU) for one
+    observation, computed from lookup tables where its input is discrete: every cell is one of
+    N_TYPES x colours x N_STATES (x 2 colour-match) codes, so the embedding, its 3x3 convolution and the
+    embedding's share of the first dense layer are tables over codes (each entry the same dot product the
+    module computes for a cell of that code), gathered per cell. The module's numbers up to float
+    rounding (tested), in ~2/3 of its time on the CPU (docs/BENCHMARKS.md); inference only."""
+    pr = params["params"]
+    f, nc = module.features, C.NUM_COLORS
+    t, col, st = (image[..., i].astype(jnp.int32) for i in range(3))
+    tt, cc, ss = (x.ravel() for x in np.meshgrid(np.arange(N_TYPES), np.arange(nc), np.arange(N_STATES), indexing="ij"))
+    table = pr["type"]["embedding"][tt] + pr["colour"]["embedding"][cc] + pr["state"]["embedding"][ss]
+    code = (t * nc + col) * N_STATES + st
+    if module.colour_match:
+        same = (carrying[0] != 0) & (col == carrying[1].astype(jnp.int32))
+        code = code * 2 + same.astype(jnp.int32)
+        table = (table[:, None, :] + pr["match"]["embedding"][None]).reshape(-1, f)
+    table = jnp.concatenate([table, jnp.zeros((1, f), table.dtype)])  # the last code: the conv's zero padding
+    w, h = code.shape
+    padded = jnp.pad(code, 1, constant_values=table.shape[0] - 1)
+    conv = jnp.einsum("nf,ijfg->ijng", table, pr["conv"]["kernel"])  # [3, 3, codes, F]
+    r = nn.relu(sum(conv[i, j][padded[i:i + w, j:j + h]] for i in range(3) for j in range(3)) + pr["conv"]["bias"])
+    wh, wf = pr["here"]["kernel"], pr["front"]["kernel"]  # rows: the embedding's F, then the conv's F
+    both = (table @ jnp.concatenate([wh[:f], wf[:f]], axis=1))[code] + r @ jnp.concatenate([wh[f:], wf[f:]], axis=1)
+    here, front = both[..., :module.hidden] + pr["here"]["bias"], shift_front(both[..., module.hidden:])
+    z = here[..., None, :] + front + (pr["carry_type"]["embedding"][carrying[0]] + pr["carry_colour"]["embedding"][carrying[1]])
+    if module.n_cond:
+        z = z + pr["skill"]["embedding"][skill]
+    z = nn.relu(z)
+    for i in range(module.depth - 1):
+        z = nn.relu(z @ pr[f"mid{i}"]["kernel"] + pr[f"mid{i}"]["bias"])
+    return z
+
+
+def pose_out(params, z: jax.Array, cols) -> jax.Array:
+    """`PoseMaps`' output layer for the columns `cols` only (of its flat 3k, or 2k + 1 with a shared
+    passable map, outputs): z [..., hidden] -> [..., len(cols)]."""
+    out = params["params"]["out"]
+    cols = np.asarray(cols)
+    return z @ out["kernel"][:, cols] + out["bias"][cols]
 
 
 class PerSkillMaps(nn.Module):

@@ -329,3 +329,46 @@ def test_chunked_z_equals_one_wide_vmap():
         np.testing.assert_array_equal(np.asarray(jax.jit(jax.vmap(lambda o, s=size: c(params, o, s)))(obs)), plain)
     g = jax.grad(lambda p: LearnedCritics(LIB, tol=None)(p, obs).sum())(params)  # grad still goes through
     assert any(float(jnp.abs(x).sum()) > 0 for x in jax.tree.leaves(g))
+
+
+@pytest.mark.parametrize("kind", ["critic", "goto", "deep"])
+def test_tabled_pose_hidden_equals_the_module(kind):
+    """`nets.pose_hidden` + `pose_out` (lookup tables over cell codes, then only the asked columns) give
+    `PoseMaps`' logits up to float rounding: a critic (13 heads, shared passable, colour match), the GoTo
+    body (conditioned on a skill id) and a deeper per-pose MLP."""
+    from vfs_jax.nets import PoseMaps, blank_agent, pose_hidden, pose_out
+
+    mod = {"critic": PoseMaps(n_heads=13, shared_passable=True, colour_match=True),
+           "goto": PoseMaps(n_heads=1, n_cond=5), "deep": PoseMaps(n_heads=2, depth=2, colour_match=True)}[kind]
+    states = _states(8, seed=4)
+    obs = skill_obs(states)
+    skill = jnp.int32(3) if mod.n_cond else None
+    params = mod.init(jax.random.PRNGKey(0), obs.image[0], obs.carrying[0], skill)
+    params = jax.tree.map(lambda x: x * 2.0, params)  # away from the init's small values
+    for i in range(8):
+        img, car = blank_agent(obs.image[i]), obs.carrying[i]
+        want = mod.apply(params, img, car, skill)
+        flat = want.reshape(want.shape[:3] + (-1,))
+        cols = np.arange(2 * mod.n_heads + 1 if mod.shared_passable else 3 * mod.n_heads)
+        got = pose_out(params, pose_hidden(mod, params, img, car, skill), cols)
+        ref = flat if not mod.shared_passable else jnp.concatenate(
+            [want[..., :2].reshape(want.shape[:3] + (-1,)), want[..., :1, 2]], axis=-1)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-5, atol=1e-4)
+        assert float(jnp.abs(ref).max()) > 1.0  # logits that vary: not a vacuous match
+    sub = pose_out(params, pose_hidden(mod, params, img, car, skill), [1, 0])  # any subset, any order
+    np.testing.assert_allclose(np.asarray(sub), np.asarray(ref[..., [1, 0]]), rtol=1e-5, atol=1e-4)
+
+
+def test_fast_z_equals_the_full_output_layer():
+    """`__call__` (`at_agent(fast=True)`: tabled body, 17 of 27 output columns per pose) gives the full
+    path's Z(s) on start states of every task, and the same three-way reading."""
+    c = LearnedCritics(LIB, passable="given")
+    params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(5)))
+    sampler = StartSampler(("KeyCorridorGoal-S3R3", "MultiRoom-N4-S5"), walkers=8, pool_size=32, size=25)
+    obs = skill_obs(filled(sampler, jax.random.PRNGKey(6)).pool)
+    full = jax.jit(jax.vmap(lambda o: c.at_agent(params, o)))(obs)
+    fast = jax.jit(lambda o: c(params, o))(obs)
+    np.testing.assert_allclose(np.asarray(fast), np.asarray(full), atol=1e-5)
+    assert float(full.std()) > 0.01
+    lo, hi = c.thresholds
+    np.testing.assert_array_equal(np.asarray(classify(fast, lo, hi)), np.asarray(classify(full, lo, hi)))

@@ -184,3 +184,20 @@ def test_chunked_goto_maps_give_the_same_executions():
         for a, b in zip(jax.tree.leaves(run(chunk)), jax.tree.leaves(plain), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert LearnedPolicy(LIB, net, params, 5) != LearnedPolicy(LIB, net, params, 0)  # a static field of the jit key
+
+
+def test_fast_goto_maps_equal_the_module_path():
+    """`SkillNet.maps(fast=True)` (the executor's `begin`: tabled body, two output columns) gives the
+    training path's logits up to float rounding, and the same greedy move at every pose of these states."""
+    net = SkillNet(goto_ids(LIB))
+    params = jax.tree.map(lambda x: x * 3.0, net.init(jax.random.PRNGKey(4)))
+    obs = skill_obs(ENV.reset_batch(jax.random.PRNGKey(8), 4))
+    for i in range(4):
+        for slot in (0, 3):
+            a = net.maps(params, obs.image[i], obs.carrying[i], slot)["logits"]
+            b = net.maps(params, obs.image[i], obs.carrying[i], slot, fast=True)["logits"]
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-3)
+            gap = np.sort(np.asarray(a), -1)
+            clear = gap[..., -1] - gap[..., -2] > 1.0  # poses without a near-tie (beta * log: 1.0 is ~1% in Q)
+            assert clear.mean() > 0.2
+            np.testing.assert_array_equal(np.asarray(a).argmax(-1)[clear], np.asarray(b).argmax(-1)[clear])

@@ -29,7 +29,8 @@ import numpy as np
 
 from envs.maze import constants as C
 from vfs_jax.chunks import chunked
-from vfs_jax.nets import PerSkillMaps, PoseMaps, agent_pose, blank_agent, reach, shift_front, value_iteration
+from vfs_jax.nets import (PerSkillMaps, PoseMaps, agent_pose, blank_agent, pose_hidden, pose_out, reach, shift_front,
+                          value_iteration)
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays, nav_passable
@@ -179,29 +180,51 @@ class LearnedCritics:
         v = jnp.moveaxis(v, 0, -1)
         return (v, logit) if with_logits else v
 
-    def at_agent(self, params, obs: SkillObs, with_logits: bool = False, tol="default"):
+    def at_agent(self, params, obs: SkillObs, with_logits: bool = False, tol="default", fast: bool = False):
         """float32[k]: every skill's value at the agent's pose of one observation, from one forward
         reachability map of the agent (`nets.reach`) instead of a value map per head: the same values as
         `value_maps` read at the agent (tested), about k_walking times cheaper. `with_logits` adds the
-        per-pose logits; `tol` defaults to the critics' (None for a gradient)."""
+        per-pose logits; `tol` defaults to the critics' (None for a gradient). `fast` (what `__call__`
+        uses) computes the same values up to float rounding without the full output layer (`_goal_fast`)."""
         tol = self.tol if tol == "default" else tol
         if not self.shared_passable:
             x, y, d = agent_pose(obs.image)
             v, logit = self.value_maps(params, obs, True, tol=tol)
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
-        logit = self.logits(params, obs)
-        sig = jax.nn.sigmoid(logit[..., :2])  # (achieved, launch); the passable logit only where it is read
         start = jnp.asarray(self.start_only)
-        goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
+        pose = agent_pose(obs.image)
+        if with_logits or self.per_skill or not fast:
+            logit = self.logits(params, obs)
+            sig = jax.nn.sigmoid(logit[..., :2])  # (achieved, launch); the passable logit only where it is read
+            goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
+            here = sig[pose[0], pose[1], pose[2], :, 0]
+            passable = self._passable(obs, logit)
+        else:
+            goal, here, passable = self._goal_fast(params, obs, pose)
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        pose = agent_pose(obs.image)
-        maps = reach(self._passable(obs, logit), pose, self.gamma, counts, tol)
+        maps = reach(passable, pose, self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]
-        v = jnp.where(start, jnp.maximum(sig[pose[0], pose[1], pose[2], :, 0], v), v)
+        v = jnp.where(start, jnp.maximum(here, v), v)
         return (v, logit) if with_logits else v
+
+    def _goal_fast(self, params, obs: SkillObs, pose):
+        """`at_agent`'s inputs without the full output layer (inference): the per-pose hidden layer from
+        lookup tables (`nets.pose_hidden`), then at every pose only the columns read there: launch for
+        every head, achieved for the heads that may walk into their goal, passable when learned; the
+        start-only heads' achieved at the agent's pose alone (17 of 27 columns per pose for the library)."""
+        k, start = self.dim, self.start_only
+        z = pose_hidden(self.module, params, blank_agent(obs.image), obs.carrying)
+        walk_in = np.flatnonzero(~start)
+        cols = [2 * j + 1 for j in range(k)] + [2 * j for j in walk_in] + ([2 * k] if self.passable == "learned" else [])
+        sig = jax.nn.sigmoid(pose_out(params, z, cols))
+        goal = self.gamma * sig[..., :k]
+        goal = goal.at[..., walk_in].set(jnp.maximum(sig[..., k:k + len(walk_in)], goal[..., walk_in]))
+        here = jax.nn.sigmoid(pose_out(params, z[pose[0], pose[1], pose[2]], [2 * j for j in range(k)]))
+        passable = given_passable(obs.image) if self.passable == "given" else sig[..., -1]
+        return goal, here, passable
 
     def _passable(self, obs: SkillObs, logit) -> jax.Array:
         """float32[W, H, 4]: the passable map the reachability reads: the given rule, or the shared learned
@@ -220,7 +243,7 @@ class LearnedCritics:
         return jnp.stack([maps[counts.index(int(r))] for r in self.rounds], axis=-1)
 
     def _one(self, params, obs: SkillObs) -> jax.Array:
-        return self.at_agent(params, obs)
+        return self.at_agent(params, obs, fast=True)
 
     def __call__(self, params, obs: SkillObs, chunk: int | None = None) -> jax.Array:
         """float32[..., k]: Z(s) of one observation or a batch. With the early stop (`tol` set: inference,

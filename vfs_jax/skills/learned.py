@@ -16,7 +16,7 @@ import numpy as np
 
 from envs.maze import constants as C
 from vfs_jax.chunks import chunked
-from vfs_jax.nets import NAV_ACTIONS, PoseMaps, agent_pose, blank_agent, value_iteration
+from vfs_jax.nets import NAV_ACTIONS, PoseMaps, agent_pose, blank_agent, pose_hidden, pose_out, value_iteration
 from vfs_jax.skills import oracle
 from vfs_jax.skills.library import Skill
 from vfs_jax.vfs import SkillObs, skill_obs
@@ -75,14 +75,20 @@ class SkillNet:
             return {**params, **{k: params[k][slot] for k in ("log_beta", "v_scale", "v_bias")}}
         return jax.tree.map(lambda x: x[slot], params)
 
-    def maps(self, params, image, carrying, slot):
+    def maps(self, params, image, carrying, slot, fast: bool = False):
         """For one observation and skill slot, a dict of maps over poses [W, H, 4]: `logits` [..., 3] =
         beta * log Q of the three moves; `value` the actor-critic's baseline, an affine function of the
         value map (gradient stopped, so the baseline never bends the model); `achieved` and `passable`,
-        the logits the auxiliary model losses train."""
+        the logits the auxiliary model losses train. `fast` (inference: the executor's `begin`) reads the
+        body through `nets.pose_hidden` and computes only the two output columns the map uses."""
         slot = jnp.asarray(slot, jnp.int32)
         p = self._for_slot(params, slot)
-        logit = self.module.apply(p["body"], blank_agent(image), carrying, slot)[..., 0, :]
+        if fast:
+            ach, pas = jnp.moveaxis(pose_out(p["body"], pose_hidden(self.module, p["body"], blank_agent(image),
+                                                                    carrying, slot), (0, 2)), -1, 0)
+            logit = jnp.stack([ach, jnp.zeros_like(ach), pas], axis=-1)
+        else:
+            logit = self.module.apply(p["body"], blank_agent(image), carrying, slot)[..., 0, :]
         a, q = jax.nn.sigmoid(logit[..., 0]), jax.nn.sigmoid(logit[..., 2])
         v, qnav = value_iteration(a, jnp.zeros_like(a), q, self.gamma, self.tau)
         logits = jnp.exp(p["log_beta"]) * jnp.log(self.gamma * qnav + 1e-6)
@@ -146,7 +152,7 @@ class LearnedPolicy:
         if static is None or static >= 0:
             obs = skill_obs(state)
             slot = jnp.maximum(self._slot(skill), 0) if static is None else static
-            logits = lambda p, o, i: self.net.maps(p, o.image, o.carrying, i)["logits"]
+            logits = lambda p, o, i: self.net.maps(p, o.image, o.carrying, i, fast=True)["logits"]
             ctx["logits"] = chunked(logits, self.chunk)(self.params, obs, slot)
         return ctx
 
