@@ -2,7 +2,9 @@
 
 Why: on XLA:CPU the learned skills' per-pose maps of a whole batch (1,024 states x 25 x 25 cells x 4
 directions x 27 outputs: ~280 MB) stream through memory several times per op, while a chunk of 16 states
-stays in the cache. The values are the same item by item (each item is computed by the same function;
+stays in the cache; the tabled body (`nets.pose_hidden`) alone ran 0.73 s unchunked against 0.1 s in chunks
+of 8 at batch 1024. In the whole SMDP step the chunk size moved the rate less than this machine's noise
+(docs/BENCHMARKS.md, session 20). The values are the same item by item (each item is computed by the same function;
 a `while_loop` under `vmap` stops per item), only the order of the work changes. On an accelerator a
 wide batch is what it wants, so the default chunk size there is 0: plain `vmap`.
 
@@ -13,7 +15,7 @@ reverse-mode gradient (`jax.custom_batching.custom_vmap`): use it on inference p
 
 import jax
 
-CPU_SIZE = 16  # measured in docs/BENCHMARKS.md ("learned SMDP rate, chunked"): 8-32 all help, 16 best
+CPU_SIZE = 16  # docs/BENCHMARKS.md, session 20: sizes 8-64 within the noise of one another in the whole step
 
 
 def default_size() -> int:

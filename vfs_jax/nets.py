@@ -57,11 +57,6 @@ def shift_front(x: jax.Array) -> jax.Array:
     return jnp.stack([jnp.roll(x, (-int(dx), -int(dy)), axis=(-3, -2)) for dx, dy in C.DIR_TO_VEC], axis=-2)
 
 
-def forward_pose(v: jax.Array) -> jax.Array:
-    """[..., W, H, 4]: at pose (x, y, d), v at the pose one step forward, (x + dx_d, y + dy_d, d)."""
-    return jnp.moveaxis(_forward_dm(jnp.moveaxis(v, -1, -3)), -3, -1)
-
-
 # Value iteration and reachability run direction-major ([..., 4, W, H]) inside: each move is then a shift of
 # whole W x H planes (a turn swaps planes), not a strided shuffle of the 4-wide innermost axis. The same
 # elementwise arithmetic in the same order, so the same values; 1.4x faster on the CPU (docs/BENCHMARKS.md).
@@ -70,6 +65,7 @@ def _dm(x):
 
 
 def _forward_dm(v):
+    """[..., 4, W, H]: at pose (d, x, y), v at the pose one step forward, (d, x + dx_d, y + dy_d)."""
     return jnp.stack([jnp.roll(v[..., d, :, :], (-int(dx), -int(dy)), axis=(-2, -1))
                       for d, (dx, dy) in enumerate(C.DIR_TO_VEC)], axis=-3)
 

@@ -83,17 +83,17 @@ class SkillNet:
         body through `nets.pose_hidden` and computes only the two output columns the map uses."""
         slot = jnp.asarray(slot, jnp.int32)
         p = self._for_slot(params, slot)
-        if fast:
+        if fast:  # the (achieved, passable) columns only: the launch column is never read
             ach, pas = jnp.moveaxis(pose_out(p["body"], pose_hidden(self.module, p["body"], blank_agent(image),
                                                                     carrying, slot), (0, 2)), -1, 0)
-            logit = jnp.stack([ach, jnp.zeros_like(ach), pas], axis=-1)
         else:
             logit = self.module.apply(p["body"], blank_agent(image), carrying, slot)[..., 0, :]
-        a, q = jax.nn.sigmoid(logit[..., 0]), jax.nn.sigmoid(logit[..., 2])
+            ach, pas = logit[..., 0], logit[..., 2]
+        a, q = jax.nn.sigmoid(ach), jax.nn.sigmoid(pas)
         v, qnav = value_iteration(a, jnp.zeros_like(a), q, self.gamma, self.tau)
         logits = jnp.exp(p["log_beta"]) * jnp.log(self.gamma * qnav + 1e-6)
         return {"logits": logits, "value": p["v_scale"] * jax.lax.stop_gradient(v) + p["v_bias"],
-                "achieved": logit[..., 0], "passable": logit[..., 2]}
+                "achieved": ach, "passable": pas}
 
     def act_value(self, params, obs: SkillObs, slot):
         """(logits[3], value) at the agent's pose (one observation)."""
