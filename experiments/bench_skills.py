@@ -122,12 +122,14 @@ def main(argv=None):
     for name in a.envs.split(","):
         for b in (int(x) for x in a.batches.split(",")):
             for mode in a.modes.split(","):
-                for which, chunk in [(w, c) for w in a.oracles.split(",") for c in (sizes if w == "learned" else [None])]:
+                pairs = [(w, c) for w in a.oracles.split(",") for c in (sizes if w == "learned" else [None])]
+                for which, chunk in pairs:
                     r = bench(name, b, max(4, min(200, a.target // b)), mode, which=which, skills_dir=a.skills,
                               chunk=chunk)
                     rows.append(r)
                     print(f"| {name} | {b} | {mode} | {which} | {r['chunk'] if r['chunk'] is not None else '-'} "
-                          f"| {r['transitions_per_s']:,.0f} | {r['low_level_steps_per_s']:,.0f} | {r['compile_s']:.1f} |",
+                          f"| {r['transitions_per_s']:,.0f} | {r['low_level_steps_per_s']:,.0f} "
+                          f"| {r['compile_s']:.1f} |",
                           flush=True)
                 runinfo.write_json(a.json, {**info, "rows": rows})  # after every row: a run cut short keeps them
     return rows

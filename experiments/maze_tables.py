@@ -219,7 +219,9 @@ def main(argv=None):
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
 
 
-MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "skills", "seeds")
+# "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
+MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "skills",
+              "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -238,7 +240,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     old = json.loads(f.read_text())
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
-    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False}
+    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]

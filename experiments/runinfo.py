@@ -36,13 +36,26 @@ def versions(*packages: str) -> dict:
     return {"python": platform.python_version(), **{pkg: _version(pkg) for pkg in packages}}
 
 
+def cpu_model() -> str:
+    """The host CPU's model name and whether it has AVX-512: XLA:CPU compiles for the host, so float rounding
+    (and so a trained network) can differ between CPU types with the same seed and code."""
+    try:
+        info = pathlib.Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor() or "unknown"
+    name = next((ln.split(":", 1)[1].strip() for ln in info.splitlines() if ln.startswith("model name")), "unknown")
+    flags = next((ln for ln in info.splitlines() if ln.startswith("flags")), "")
+    return f"{name} ({'avx512' if 'avx512f' in flags else 'no avx512'})"
+
+
 def meta(*packages: str) -> dict:
     """Where and when a measurement ran: backend, device (and its kind), jax/mujoco and `packages`' versions,
-    commit, date, CPU count."""
+    commit, date, CPU count and model."""
     dev = jax.devices()[0]
     return {"backend": jax.default_backend(), "device": str(dev), "device_kind": dev.device_kind,
             "jax": jax.__version__, "mujoco": _version("mujoco"), "commit": commit(),
-            "date": time.strftime("%Y-%m-%d"), "cpu_count": os.cpu_count(), "versions": versions(*packages)}
+            "date": time.strftime("%Y-%m-%d"), "cpu_count": os.cpu_count(), "cpu_model": cpu_model(),
+            "versions": versions(*packages)}
 
 
 def write_json(path: str | None, payload) -> None:

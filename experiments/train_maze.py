@@ -74,10 +74,14 @@ class Preset:
         return self
 
 
-# The cpu preset's sweep: a first 4-config cpu run (lr 2.5e-4 / 1e-3 x gamma 0.9 / 0.99, results/maze_sweep4,
-# MultiRoom N2 and N4) chose lr 1e-3, gamma 0.9 on both, with gamma 0.99 unstable; so the compute goes to
-# longer training of the two configs around it.
-_SWEEP = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period": 500} for g in (0.9, 0.95))
+# The cpu preset's config, fixed by the sweeps recorded so far: a first 4-config cpu run (lr 2.5e-4 / 1e-3 x
+# gamma 0.9 / 0.99, results/maze_sweep4, MultiRoom N2 and N4) chose lr 1e-3 with gamma 0.99 unstable; the 2-config
+# runs after it (gamma 0.9 / 0.95; results/maze/sweep.json, results/maze/learned/sweep.json) scored gamma 0.95 at
+# least as high on validation layouts on every task with the learned skills (KeyCorridorGoal-S6R3: 1.0 vs 0.5),
+# and with the oracle skills above 0.9 on MultiRoom-N10-S4 (1.0 vs 0.6) and within 0.04 of it elsewhere. So the
+# cpu preset spends its compute on the issue's 5 seeds of that one config; `--sweep gamma` runs the 2-config sweep.
+_ONE = ({"lr": 1e-3, "gamma": 0.95, "eps_decay_iters": 1000, "target_period": 500},)
+SWEEP_CPU = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period": 500} for g in (0.9, 0.95))
 # The 7x7 KeyCorridors need more exploration than 20 chunks with epsilon falling over 1,000 iterations give
 # (oracle VFS 0.07 on KeyCorridor-S3R3): with 60 chunks and epsilon over 6,000 iterations, 2 seeds of
 # lr 1e-3 / gamma 0.9 reached 1.00 by chunk 35 (`docs/BENCHMARKS.md`, session 11). They are cheap to train.
@@ -98,7 +102,7 @@ PRESETS = {
     "cpu": Preset("cpu", TABLE1, 5,
                   DDQNConfig(n_envs=32, iters_per_chunk=200, buffer_size=50_000, batch_size=128, learning_starts=2000,
                              updates_per_iter=4),
-                  chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_SWEEP,
+                  chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_ONE,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
                   schedule=_LONG),
     "full": Preset("full", TABLE1, 5,
@@ -277,13 +281,23 @@ class TaskRun:
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
 
 
+def skill_defaults(rep: R.Repr, critics: str | None, critic_gate: bool | None) -> tuple[str, bool]:
+    """(critics, critic_gate) where the command line left them out: the learned critics wherever Z(s) is read
+    (the paper's VFS), gated by their thresholds wherever Z(s) is in the replay (not beside an online encoder)."""
+    critics = critics or ("learned" if rep.with_z else "oracle")
+    return critics, (critics == "learned" and not rep.online) if critic_gate is None else critic_gate
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", choices=tuple(PRESETS), default=None,
                     help="smoke (CI), cpu (default on a CPU host), full (default on a GPU)")
     ap.add_argument("--tasks", default=None, help="comma list (default: the preset's); valid: " + ", ".join(TABLE1))
-    ap.add_argument("--critics", choices=CRITICS, default="oracle")
-    ap.add_argument("--policies", choices=POLICIES, default="oracle")
+    ap.add_argument("--critics", choices=CRITICS, default=None,
+                    help="Z(s) from the learned critics (the default, the paper's VFS) or the exact values (oracle); "
+                         "a baseline without Z(s) takes oracle (unused)")
+    ap.add_argument("--policies", choices=POLICIES, default="learned",
+                    help="the skills the high level calls: learned GoTo (the default) or the BFS oracles")
     ap.add_argument("--skills", default=None,
                     help="train_skills folder of the learned critics / policies (default runs/skills/<preset>; "
                          "trained there when missing)")
@@ -296,11 +310,15 @@ def main(argv=None):
                     help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
                          "missing)")
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--sweep", choices=("preset", "gamma"), default="preset",
+                    help="the configs vmapped beside the seeds: the preset's (cpu: one, fixed by the recorded "
+                         "sweeps; full: lr x gamma) or gamma 0.9 / 0.95 at lr 1e-3 (the cpu sweeps recorded before)")
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
     ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
-    ap.add_argument("--critic-gate", action="store_true",
+    ap.add_argument("--critic-gate", action=argparse.BooleanOptionalAction, default=None,
                     help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
-                         "no-op (DDQNConfig.critic_gate; for learned skills, which have no oracle initiation)")
+                         "no-op (DDQNConfig.critic_gate; learned skills have no oracle initiation); default: on "
+                         "with learned critics, where Z(s) is in the replay")
     ap.add_argument("--action-mask", action="store_true",
                     help="ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                          "not-runnable threshold (the paper's Q-net sees no mask)")
@@ -320,6 +338,7 @@ def main(argv=None):
         preset = dataclasses.replace(preset, tasks=rep.default_tasks(preset.tasks, preset.name), seeds=1)
     if rep.online and preset.name == "cpu":  # the encoder's CNN runs in every update: 1 update per step of 32
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, updates_per_iter=1, batch_size=64))
+    a.critics, a.critic_gate = skill_defaults(rep, a.critics, a.critic_gate)
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
     bad = [t for t in tasks if t not in TABLE1]
     if bad:
@@ -328,6 +347,8 @@ def main(argv=None):
         if a.seeds < 1:
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
+    if a.sweep == "gamma":
+        preset = dataclasses.replace(preset, sweep=SWEEP_CPU)
     if a.schedule:
         parts = a.schedule.split(":")
         if len(parts) != 2 or not all(v.isdigit() and int(v) >= 1 for v in parts):
@@ -375,7 +396,8 @@ def main(argv=None):
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
             "critic_gate": a.critic_gate, "action_mask": a.action_mask,
-            "skills": skills_dir or None, "repr": a.repr, "repr_dim": rep.dim,
+            "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
+            "repr": a.repr, "repr_dim": rep.dim,
             "repr_dir": repr_dir or None,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"

@@ -48,14 +48,18 @@ class Preset:
     shared: bool = True
     results: str = "results/skills"
     size: int = 25  # grids pad to size x size (the largest task's side)
+    critic_hidden: int = 32  # the critics' per-pose width (LearnedCritics.hidden); the GoTo network keeps 32
 
 
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 8, 64,
                     A2CConfig(n_envs=8, updates_per_chunk=10), 2, CriticConfig(batch=8, updates_per_chunk=5), 2,
-                    held_out=64, results="runs/skills/smoke/results", size=7),  # held-out pool = training pool's shape
+                    held_out=64, results="runs/skills/smoke/results", size=7,  # held-out pool = training pool's shape
+                    critic_hidden=16),
+    # critics of 16 hidden units on the CPU: both critic bars met, the learned SMDP step 1.4x faster
+    # (docs/BENCHMARKS.md, session 21); the GoTo network keeps 32 (16 missed the GoTo bar, session 20)
     "cpu": Preset("cpu", TASKS, 16, 16 * 8 * 16, A2CConfig(n_envs=16, updates_per_chunk=250), 24,
-                  CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 36, held_out=2000),
+                  CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 36, held_out=2000, critic_hidden=16),
     "full": Preset("full", TASKS, 64, 64 * 8 * 16, A2CConfig(n_envs=64, updates_per_chunk=250), 40,
                    CriticConfig(batch=128, updates_per_chunk=100, lr=3e-3), 40, held_out=2000),
 }
@@ -95,7 +99,7 @@ def train_goto(p: Preset, out: pathlib.Path, key, stop_after: int | None = None,
 def critic_trainer(p: Preset, policy, passable: str = "learned", devices: int | None = None,
                    achieved: str = "start", colour_match: bool = True, per_skill: bool = False) -> CriticTrainer:
     critics = LearnedCritics(default_library(), passable=passable, achieved=achieved, colour_match=colour_match,
-                             per_skill=per_skill)
+                             per_skill=per_skill, hidden=p.critic_hidden)
     return CriticTrainer(p.critic, critics, policy, StartSampler(p.tasks, p.walkers, p.pool, size=p.size),
                          skill_mesh(devices, p.critic.batch))
 
@@ -165,6 +169,9 @@ def main(argv=None):
                          "session 18, --no-colour-match for the critics before it)")
     ap.add_argument("--critic-net", choices=("shared", "per-skill"), default="shared",
                     help="one critic network with a head per skill, or one network per skill (needs --passable given)")
+    ap.add_argument("--critic-hidden", type=int, default=None,
+                    help="the critics' hidden width (LearnedCritics.hidden; default: the preset's); the GoTo network "
+                         "keeps its own")
     ap.add_argument("--critic-chunks", type=int, default=None,
                     help="critic training chunks (default: the preset's; e.g. a reduced comparison of --critic-net)")
     ap.add_argument("--only", choices=("goto", "export", "all"), default="all",
@@ -177,6 +184,10 @@ def main(argv=None):
         if a.critic_chunks < 1:
             raise SystemExit(f"--critic-chunks must be >= 1, got {a.critic_chunks}")
         p = dataclasses.replace(p, critic_chunks=a.critic_chunks)
+    if a.critic_hidden is not None:
+        if a.critic_hidden < 1:
+            raise SystemExit(f"--critic-hidden must be >= 1, got {a.critic_hidden}")
+        p = dataclasses.replace(p, critic_hidden=a.critic_hidden)
     if a.critic_net == "per-skill" and a.passable != "given":
         raise SystemExit("--critic-net per-skill needs --passable given (one passable map per network is not built)")
     if a.negative_map:

@@ -28,7 +28,8 @@ def resolve(size: int | None) -> int:
     if size is None:
         return default_size()
     if isinstance(size, bool) or int(size) != size or size < 0:
-        raise ValueError(f"chunk size must be an int >= 0 (0: plain vmap) or None (the backend's default), got {size!r}")
+        raise ValueError(f"chunk size must be an int >= 0 (0: plain vmap) or None (the backend's default), "
+                         f"got {size!r}")
     return int(size)
 
 

@@ -97,7 +97,8 @@ def value_iteration(a, l, p, gamma, rounds: int, limit=None, tol: float | None =
         if limit.ndim >= 3:
             limit = _dm(limit)
         elif limit.ndim:
-            raise ValueError(f"value_iteration: limit must be a scalar or broadcast as [..., W, H, 4], got {limit.shape}")
+            raise ValueError(f"value_iteration: limit must be a scalar or broadcast as [..., W, H, 4], "
+                             f"got {limit.shape}")
     join = (lambda x: a + (1 - a) * gamma * x) if combine == "soft" else (lambda x: jnp.maximum(a, gamma * x))
 
     def nav_q(v):  # (left, right, forward), direction-major
@@ -254,7 +255,8 @@ def pose_hidden(module: PoseMaps, params, image, carrying, skill=None) -> jax.Ar
     wh, wf = pr["here"]["kernel"], pr["front"]["kernel"]  # rows: the embedding's F, then the conv's F
     both = (table @ jnp.concatenate([wh[:f], wf[:f]], axis=1))[code] + r @ jnp.concatenate([wh[f:], wf[f:]], axis=1)
     here, front = both[..., :module.hidden] + pr["here"]["bias"], shift_front(both[..., module.hidden:])
-    z = here[..., None, :] + front + (pr["carry_type"]["embedding"][carrying[0]] + pr["carry_colour"]["embedding"][carrying[1]])
+    carry = pr["carry_type"]["embedding"][carrying[0]] + pr["carry_colour"]["embedding"][carrying[1]]
+    z = here[..., None, :] + front + carry
     if module.n_cond:
         z = z + pr["skill"]["embedding"][skill]
     z = nn.relu(z)

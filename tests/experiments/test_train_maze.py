@@ -16,7 +16,8 @@ TASK = SMOKE.tasks[0]
 
 
 def test_smoke_preset_end_to_end(tmp_path):
-    table1, table2 = T.main(["--preset", "smoke", "--out", str(tmp_path)])
+    table1, table2 = T.main(["--preset", "smoke", "--critics", "oracle", "--policies", "oracle",
+                             "--out", str(tmp_path)])
     res = tmp_path / "results"
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["preset"] == "smoke" and t1["reduced"] and TASK in t1["rows"]
@@ -93,6 +94,8 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     absolute = {**now, "critics": "learned", "skills": str(pathlib.Path("runs/skills/cpu").resolve())}
     assert list(T.earlier_rows(tmp_path, absolute, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
     assert set(other_kind(tmp_path, {**absolute, "skills": "runs/skills/full"})) == {"skills"}
+    # the same folder retrained holds other skills: its tables (before the key: no fingerprint) are another kind
+    assert set(other_kind(tmp_path, {**absolute, "skills_fingerprint": "f00d"})) == {"skills_fingerprint"}
     # tables of another kind are set aside when the new ones are written, never deleted
     from experiments.maze_tables import write_outputs
 
@@ -140,3 +143,16 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
     assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, ablation: action mask)"
     with pytest.raises(SystemExit, match="--action-mask reads Z"):
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
+
+
+def test_the_default_is_the_learned_vfs_gated_by_its_critics():
+    """No --critics / --critic-gate: learned critics, gated, wherever Z(s) is read; a baseline keeps the oracle
+    (unused) and no gate; an online encoder beside Z(s) gets no gate (its replay holds observations)."""
+    from experiments.maze_reprs import Repr
+
+    assert T.skill_defaults(Repr("vfs"), None, None) == ("learned", True)
+    assert T.skill_defaults(Repr("vfs"), "oracle", None) == ("oracle", False)
+    assert T.skill_defaults(Repr("vfs"), None, False) == ("learned", False)  # --no-critic-gate
+    assert T.skill_defaults(Repr("raw"), None, None) == ("oracle", False)
+    assert T.skill_defaults(Repr("vfs+ae"), None, None) == ("learned", True)
+    assert T.skill_defaults(Repr("vfs+vae"), None, None) == ("learned", False)

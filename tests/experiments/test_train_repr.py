@@ -22,7 +22,7 @@ CI_E2E = ("cpc", "curl")
 @pytest.mark.parametrize("rep", [r if r in CI_E2E else pytest.param(r, marks=pytest.mark.slow) for r in BASELINES])
 def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
-    args = ["--preset", "smoke", "--repr", rep, "--out", str(tmp_path / "maze")]
+    args = ["--preset", "smoke", "--repr", rep, "--policies", "oracle", "--out", str(tmp_path / "maze")]
     T.main(args + (["--repr-dir", str(enc)] if rep in ("ae", "cpc") else []))
     res = tmp_path / "maze" / "results" / rep
     t1 = json.loads((res / "table1.json").read_text())

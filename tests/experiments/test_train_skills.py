@@ -86,6 +86,7 @@ def test_bad_arguments_fail_with_a_message(argv, capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["--preset", "smoke", "--critic-chunks", "0"], "--critic-chunks must be >= 1"),
+    (["--preset", "smoke", "--critic-hidden", "0"], "--critic-hidden must be >= 1"),
     (["--preset", "smoke", "--critic-net", "per-skill", "--passable", "learned"], "needs --passable given"),
 ])
 def test_bad_values_are_refused_before_any_work(argv, message, tmp_path):
@@ -113,21 +114,26 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere
 
 
-def test_colour_match_option_round_trips_and_old_folders_load_without_it(smoke_out, tmp_path):
+def test_critic_options_round_trip_and_old_folders_load_without_them(smoke_out, tmp_path):
     from vfs_jax.repr.critics import LearnedCritics
     from vfs_jax.skills.bundle import OPTIONS, save_skills
 
     sk = T.load_skills(smoke_out)
     assert sk.critics.colour_match is True  # the default since session 18
-    off = LearnedCritics(passable="given", colour_match=False)
+    assert sk.critics.hidden == SMOKE.critic_hidden
+    off = LearnedCritics(passable="given", colour_match=False, hidden=16)  # a narrower critic (--critic-hidden)
     save_skills(tmp_path, sk.policy.params, off, off.init(jax.random.PRNGKey(0)), sk.lo, sk.hi)
     back = T.load_skills(tmp_path)
-    assert back.critics.colour_match is False and back.critics.passable == "given"
+    assert back.critics.colour_match is False and back.critics.passable == "given" and back.critics.hidden == 16
+    assert back.policy.net.hidden == sk.policy.net.hidden  # the GoTo network keeps its own width
     obs = skill_obs(M.make("KeyCorridorGoal-S3R3").reset(jax.random.PRNGKey(0)))
     assert back.critics(back.critic_params, obs).shape == (len(sk.lo),)
     opts = json.loads((tmp_path / OPTIONS).read_text())
     (tmp_path / OPTIONS).write_text(json.dumps({k: v for k, v in opts.items() if k != "colour_match"}))
     assert T.load_skills(tmp_path).critics.colour_match is False  # written before the option: critics without it
+    (tmp_path / OPTIONS).write_text(json.dumps({k: v for k, v in opts.items() if k != "hidden"}))
+    with pytest.raises(ValueError, match="does not hold this version"):  # no width kept: 32, these params are 16
+        T.load_skills(tmp_path)
     (tmp_path / OPTIONS).write_text(json.dumps({**opts, "colour_match": True}))
     with pytest.raises(ValueError, match="does not hold this version"):  # its params lack the match embedding
         T.load_skills(tmp_path)

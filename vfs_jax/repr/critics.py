@@ -29,8 +29,17 @@ import numpy as np
 
 from envs.maze import constants as C
 from vfs_jax.chunks import chunked
-from vfs_jax.nets import (PerSkillMaps, PoseMaps, agent_pose, blank_agent, pose_hidden, pose_out, reach, shift_front,
-                          value_iteration)
+from vfs_jax.nets import (
+    PerSkillMaps,
+    PoseMaps,
+    agent_pose,
+    blank_agent,
+    pose_hidden,
+    pose_out,
+    reach,
+    shift_front,
+    value_iteration,
+)
 from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.skills.library import GAMMA, Skill, default_library
 from vfs_jax.skills.oracle import library_arrays, nav_passable
@@ -218,7 +227,8 @@ class LearnedCritics:
         k, start = self.dim, self.start_only
         z = pose_hidden(self.module, params, blank_agent(obs.image), obs.carrying)
         walk_in = np.flatnonzero(~start)
-        cols = [2 * j + 1 for j in range(k)] + [2 * j for j in walk_in] + ([2 * k] if self.passable == "learned" else [])
+        cols = ([2 * j + 1 for j in range(k)] + [2 * j for j in walk_in]
+                + ([2 * k] if self.passable == "learned" else []))
         sig = jax.nn.sigmoid(pose_out(params, z, cols))
         goal = self.gamma * sig[..., :k]
         goal = goal.at[..., walk_in].set(jnp.maximum(sig[..., k:k + len(walk_in)], goal[..., walk_in]))

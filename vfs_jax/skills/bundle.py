@@ -38,7 +38,7 @@ OPTIONS = "critics.json"  # the critics' construction options (beside the checkp
 
 
 # The LearnedCritics fields critics.json keeps, with what a folder written before each one existed holds
-BEFORE_OPTIONS = {"passable": "learned", "achieved": "any", "colour_match": False, "per_skill": False}
+BEFORE_OPTIONS = {"passable": "learned", "achieved": "any", "colour_match": False, "per_skill": False, "hidden": 32}
 
 
 def save_skills(out, goto_params, critics: LearnedCritics, critic_params, lo, hi) -> pathlib.Path:

@@ -110,7 +110,8 @@ class LearnedPolicy:
     library: tuple[Skill, ...]
     net: SkillNet
     params: object = None  # the SkillNet params (a pytree; pass as a jit argument through `with_params`)
-    chunk: int | None = None  # `begin`'s map under vmap, this many states at a time (`vfs_jax.chunks`; None: the backend's default)
+    # `begin`'s map under vmap, this many states at a time (`vfs_jax.chunks`; None: the backend's default)
+    chunk: int | None = None
 
     def __hash__(self):
         return hash((self.library, self.net, self.chunk))
