@@ -32,7 +32,8 @@ lint: $(STAMP)
 train-skills: $(STAMP)
 	$(BIN)/python -m experiments.train_skills $(if $(PRESET),--preset $(PRESET),)
 
-# VFS + DDQN on the maze tasks: the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
+# VFS + DDQN on the maze tasks over the learned critics and GoTo skills (trained first when runs/skills/<preset> has
+# none): the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
 train-maze: $(STAMP)
 	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),) $(if $(REPR),--repr $(REPR),)
 	$(if $(BASELINES),$(MAKE) train-baselines,)
