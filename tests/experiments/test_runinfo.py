@@ -1,0 +1,15 @@
+"""`experiments.runinfo`: every output's meta names where it ran, the CPU type included (XLA:CPU's rounding,
+and so a trained network, can differ between CPU types with the same seed and code)."""
+
+import pathlib
+
+from experiments import runinfo
+
+
+def test_meta_names_the_cpu_model_and_its_vector_width():
+    m = runinfo.meta()
+    assert m["cpu_model"] == runinfo.cpu_model() and m["cpu_count"] >= 1
+    if pathlib.Path("/proc/cpuinfo").exists():  # Linux: the model name and whether it has AVX-512
+        name = m["cpu_model"].rsplit(" (", 1)[0]
+        assert m["cpu_model"].endswith(("(avx512)", "(no avx512)")) and name in pathlib.Path("/proc/cpuinfo").read_text()
+    assert {"backend", "device_kind", "jax", "commit", "date", "versions"} <= set(m)
