@@ -9,7 +9,8 @@ from experiments import runinfo
 def test_meta_names_the_cpu_model_and_its_vector_width():
     m = runinfo.meta()
     assert m["cpu_model"] == runinfo.cpu_model() and m["cpu_count"] >= 1
-    if pathlib.Path("/proc/cpuinfo").exists():  # Linux: the model name and whether it has AVX-512
+    info = pathlib.Path("/proc/cpuinfo")
+    if info.exists():  # Linux: the model name and whether it has AVX-512
         name = m["cpu_model"].rsplit(" (", 1)[0]
-        assert m["cpu_model"].endswith(("(avx512)", "(no avx512)")) and name in pathlib.Path("/proc/cpuinfo").read_text()
+        assert m["cpu_model"].endswith(("(avx512)", "(no avx512)")) and name in info.read_text()
     assert {"backend", "device_kind", "jax", "commit", "date", "versions"} <= set(m)
