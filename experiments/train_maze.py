@@ -87,9 +87,11 @@ SWEEP_CPU = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_peri
 # lr 1e-3 / gamma 0.9 reached 1.00 by chunk 35 (`docs/BENCHMARKS.md`, session 11). They are cheap to train.
 # MultiRoom-N6 / N10-S4 with learned skills: 20 chunks / 1,000 iterations left 2 and 3 of 4 runs near 0 training
 # success (0.50 each); 40 chunks with epsilon over 4,000 iterations gave 1.00, SPL 0.99 / 0.98 (3 of 4 and 4 of 4
-# runs at 1.00 on MR10 / MR6; results/maze/learned, session 17).
+# runs at 1.00 on MR10 / MR6; results/maze/learned, session 17). KeyCorridorGoal-S6R3 with 5 seeds (session 21):
+# 0.44 after 20 chunks / 1,000 iterations (seeds at 0.00-0.45 on the curve layouts), 0.85 after 40 / 4,000 (four
+# of five seeds at 0.8-1.0); so the 16x16 KeyCorridors take the longer schedule too.
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
-    (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4"))
+    (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"))
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {

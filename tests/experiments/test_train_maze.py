@@ -63,7 +63,7 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     kc = cpu.for_task("KeyCorridor-S3R3")
     assert kc.chunks == 60 and all(c["eps_decay_iters"] == 6000 for c in kc.sweep)
     assert [dict(c, eps_decay_iters=0) for c in kc.sweep] == [dict(c, eps_decay_iters=0) for c in cpu.sweep]
-    for mr in ("MultiRoom-N6", "MultiRoom-N10-S4"):
+    for mr in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"):
         long = cpu.for_task(mr)
         assert long.chunks == 40 and all(c["eps_decay_iters"] == 4000 for c in long.sweep)
     assert cpu.for_task("MultiRoom-N4-S5") is cpu and cpu.chunks == 20
