@@ -3,7 +3,7 @@
 #   carry [".whl"] (built by ../shared/device/wheels.sh), command: VFS_COMMIT=<sha> bash experiments/gpu.sh PART
 # PART manip (issue 4): bench_manip_gpu.json, manip_skills_gpu.json, gpu_manip.log
 # PART maze (issues 2, 3): bench_maze_gpu.json, bench_skills_gpu.json, gpu_maze.log
-# PART learn (issues 11, 13): bench_skills_gpu.json, bench_ddqn_gpu.json, train_maze full on MultiRoom-N4-S5
+# PART learn (issues 11, 13): bench_skills_gpu.json, bench_ddqn_gpu.json, train_maze full on MultiRoom-N4-S5 (oracle VFS)
 #   (build the wheels with `../shared/device/wheels.sh tqdm==<version>`: train_maze needs tqdm)
 # PART skills (issue 12): bench_skills_learned_gpu.json (oracle vs learned skills), train_skills --preset full
 #   (results under $OUT/skills_full; checkpoints stay on the machine)
@@ -11,7 +11,8 @@
 #   included), bench_skills oracle vs learned skills (fresh params: the same cost), train_skills --preset full, then train_maze --preset full with the learned critics and
 #   policies on MultiRoom-N4-S5, then bench_ddqn with the learned skills (results under $OUT)
 # PART baselines (issue 17): train_repr --method cpc --preset full (collection + fit), then train_maze --preset
-#   full --repr raw on MultiRoom-N4-S5 (the online baseline: an encoder update per DDQN update); the logs' progress
+#   full --repr raw on MultiRoom-N4-S5 over the oracle skill policies (no time to train skills in the same call; the
+#   online baseline: an encoder update per DDQN update); the logs' progress
 #   bars give the per-chunk times where a step runs out of time
 # Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
 set -u
@@ -38,7 +39,8 @@ case $part in
   learn)
     step "${SKILLS_S:-120}" experiments.bench_skills --batches 1024,16384 --modes while,scan --json "$out/bench_skills_gpu.json"
     step "${DDQN_S:-120}" experiments.bench_ddqn --preset full --task MultiRoom-N6 --json "$out/bench_ddqn_gpu.json"
-    step "${TRAIN_S:-320}" experiments.train_maze --preset full --tasks MultiRoom-N4-S5 --out "$out/train_maze_full" ;;
+    step "${TRAIN_S:-320}" experiments.train_maze --preset full --critics oracle --policies oracle \
+      --tasks MultiRoom-N4-S5 --out "$out/train_maze_full" ;;
   skills)
     step "${BENCH_S:-150}" experiments.bench_skills --oracles fast,learned --batches 1,1024,16384 --modes while \
       --target 40000 --json "$out/bench_skills_learned_gpu.json"
@@ -63,6 +65,6 @@ case $part in
     fi ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
-    step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
+    step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
       --results "$out/maze_raw_full" ;;
 esac
