@@ -67,6 +67,11 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
         long = cpu.for_task(mr)
         assert long.chunks == 40 and all(c["eps_decay_iters"] == 4000 for c in long.sweep)
     assert cpu.for_task("MultiRoom-N4-S5") is cpu and cpu.chunks == 20
+    # one config x 5 seeds on the CPU (the recorded sweeps' choice); `--sweep gamma` is the 2-config sweep
+    assert cpu.seeds == 5 and [c["gamma"] for c in cpu.sweep] == [0.95]
+    from experiments.train_maze import SWEEP_CPU
+
+    assert [c["gamma"] for c in SWEEP_CPU] == [0.9, 0.95] and {c["lr"] for c in SWEEP_CPU} == {cpu.sweep[0]["lr"]}
 
 
 def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_path):
