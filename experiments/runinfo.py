@@ -43,8 +43,9 @@ def cpu_model() -> str:
         info = pathlib.Path("/proc/cpuinfo").read_text()
     except OSError:
         return platform.processor() or "unknown"
-    name = next((ln.split(":", 1)[1].strip() for ln in info.splitlines() if ln.startswith("model name")), "unknown")
-    flags = next((ln for ln in info.splitlines() if ln.startswith("flags")), "")
+    lines = info.splitlines()
+    name = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), "unknown")
+    flags = next((ln for ln in lines if ln.startswith("flags")), "")
     return f"{name} ({'avx512' if 'avx512f' in flags else 'no avx512'})"
 
 

@@ -80,8 +80,8 @@ class Preset:
 # least as high on validation layouts on every task with the learned skills (KeyCorridorGoal-S6R3: 1.0 vs 0.5),
 # and with the oracle skills above 0.9 on MultiRoom-N10-S4 (1.0 vs 0.6) and within 0.04 of it elsewhere. So the
 # cpu preset spends its compute on the 5 seeds of that one config; `--sweep gamma` runs the 2-config sweep.
-_ONE = ({"lr": 1e-3, "gamma": 0.95, "eps_decay_iters": 1000, "target_period": 500},)
 SWEEP_CPU = tuple({"lr": 1e-3, "gamma": g, "eps_decay_iters": 1000, "target_period": 500} for g in (0.9, 0.95))
+_ONE = tuple(c for c in SWEEP_CPU if c["gamma"] == 0.95)
 # The 7x7 KeyCorridors need more exploration than 20 chunks with epsilon falling over 1,000 iterations give
 # (oracle VFS 0.07 on KeyCorridor-S3R3): with 60 chunks and epsilon over 6,000 iterations, 2 seeds of
 # lr 1e-3 / gamma 0.9 reached 1.00 by chunk 35 (`docs/BENCHMARKS.md`, session 11). They are cheap to train.
@@ -156,7 +156,8 @@ def fingerprint(tree) -> str:
     return hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(tree))).hexdigest()[:12]
 
 
-def skills_fingerprint(skills_dir: str) -> str:
+@functools.lru_cache(maxsize=None)
+def skills_fingerprint(skills_dir: str) -> str:  # once per folder and process: the meta and every task's config
     sk = _skills(skills_dir)
     return fingerprint((sk.policy.params, sk.critic_params, sk.lo, sk.hi))
 
