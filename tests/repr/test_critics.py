@@ -7,7 +7,7 @@ import numpy as np
 import optax
 import pytest
 
-from vfs_jax.repr.critics import LearnedCritics, classify, thresholds
+from vfs_jax.repr.critics import PASSABLE, LearnedCritics, classify, thresholds
 from vfs_jax.rl.policy_eval import exact_labels, skill_returns
 from vfs_jax.skills import OraclePolicy, default_library
 from vfs_jax.skills.library import GAMMA
@@ -359,10 +359,12 @@ def test_tabled_pose_hidden_equals_the_module(kind):
     np.testing.assert_allclose(np.asarray(sub), np.asarray(ref[..., [1, 0]]), rtol=1e-5, atol=1e-4)
 
 
-def test_fast_z_equals_the_full_output_layer():
-    """`__call__` (`at_agent(fast=True)`: tabled body, 17 of 27 output columns per pose) gives the full
-    path's Z(s) on start states of every task, and the same three-way reading."""
-    c = LearnedCritics(LIB, passable="given")
+@pytest.mark.parametrize("passable", PASSABLE)
+def test_fast_z_equals_the_full_output_layer(passable):
+    """`__call__` (`at_agent(fast=True)`: tabled body, 13 of 27 output columns per pose, the standing heads
+    read at the agent's pose only) gives the full path's Z(s) on start states of every task, and the same
+    three-way reading, with the learned and the given passable map."""
+    c = LearnedCritics(LIB, passable=passable)
     params = jax.tree.map(lambda x: x * 3.0, c.init(jax.random.PRNGKey(5)))
     sampler = StartSampler(("KeyCorridorGoal-S3R3", "MultiRoom-N4-S5"), walkers=8, pool_size=32, size=25)
     obs = skill_obs(filled(sampler, jax.random.PRNGKey(6)).pool)

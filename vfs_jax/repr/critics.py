@@ -194,47 +194,61 @@ class LearnedCritics:
         reachability map of the agent (`nets.reach`) instead of a value map per head: the same values as
         `value_maps` read at the agent (tested), about k_walking times cheaper. `with_logits` adds the
         per-pose logits; `tol` defaults to the critics' (None for a gradient). `fast` (what `__call__`
-        uses) computes the same values up to float rounding without the full output layer (`_goal_fast`)."""
+        uses) computes the same values up to float rounding without the full output layer (`_z_fast`)."""
         tol = self.tol if tol == "default" else tol
         if not self.shared_passable:
             x, y, d = agent_pose(obs.image)
             v, logit = self.value_maps(params, obs, True, tol=tol)
             return (v[x, y, d], logit) if with_logits else v[x, y, d]
-        start = jnp.asarray(self.start_only)
         pose = agent_pose(obs.image)
-        if with_logits or self.per_skill or not fast:
-            logit = self.logits(params, obs)
-            sig = jax.nn.sigmoid(logit[..., :2])  # (achieved, launch); the passable logit only where it is read
-            goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
-            here = sig[pose[0], pose[1], pose[2], :, 0]
-            passable = self._passable(obs, logit)
-        else:
-            goal, here, passable = self._goal_fast(params, obs, pose)
+        if not (with_logits or self.per_skill or not fast):
+            return self._z_fast(params, obs, pose, tol)
+        start = jnp.asarray(self.start_only)
+        logit = self.logits(params, obs)
+        sig = jax.nn.sigmoid(logit[..., :2])  # (achieved, launch); the passable logit only where it is read
+        goal = jnp.maximum(jnp.where(start, 0.0, sig[..., 0]), self.gamma * sig[..., 1])  # [W, H, 4, k]
+        here = sig[pose[0], pose[1], pose[2], :, 0]
         rounds = self.rounds
         counts = tuple(sorted({int(r) for r in rounds}))
-        maps = reach(passable, pose, self.gamma, counts, tol)
+        maps = reach(self._passable(obs, logit), pose, self.gamma, counts, tol)
         per = jnp.stack([(m[..., None] * goal).max(axis=(0, 1, 2)) for m in maps])  # [len(counts), k]
         which = jnp.asarray([counts.index(int(r)) for r in rounds])
         v = per[which, jnp.arange(len(rounds))]
         v = jnp.where(start, jnp.maximum(here, v), v)
         return (v, logit) if with_logits else v
 
-    def _goal_fast(self, params, obs: SkillObs, pose):
-        """`at_agent`'s inputs without the full output layer (inference): the per-pose hidden layer from
-        lookup tables (`nets.pose_hidden`), then at every pose only the columns read there: launch for
-        every head, achieved for the heads that may walk into their goal, passable when learned; the
-        start-only heads' achieved at the agent's pose alone (17 of 27 columns per pose for the library)."""
-        k, start = self.dim, self.start_only
+    def _z_fast(self, params, obs: SkillObs, pose, tol):
+        """`at_agent`'s values without the full output layer (inference): the per-pose hidden layer from
+        lookup tables (`nets.pose_hidden`), then at every pose only the columns a walking head reads there
+        (launch, achieved where it may walk into its goal, passable when learned); a head that acts where it
+        stands (0 rounds: its reachability is the agent's pose alone) and every head's achieved-at-start are
+        read at the agent's pose only. Each head's max runs over its own rounds' map only. For the library:
+        13 of 27 columns per pose, 8 head maxima instead of 3 x 13."""
+        k, start, rounds, g = self.dim, self.start_only, self.rounds, self.gamma
         z = pose_hidden(self.module, params, blank_agent(obs.image), obs.carrying)
-        walk_in = np.flatnonzero(~start)
-        cols = ([2 * j + 1 for j in range(k)] + [2 * j for j in walk_in]
+        walk = np.flatnonzero(rounds > 0)
+        walk_in = [i for i, j in enumerate(walk) if not start[j]]  # positions in `walk` whose goal is walked into
+        stand = np.flatnonzero(rounds == 0)
+        cols = ([2 * j + 1 for j in walk] + [2 * walk[i] for i in walk_in]
                 + ([2 * k] if self.passable == "learned" else []))
         sig = jax.nn.sigmoid(pose_out(params, z, cols))
-        goal = self.gamma * sig[..., :k]
-        goal = goal.at[..., walk_in].set(jnp.maximum(sig[..., k:k + len(walk_in)], goal[..., walk_in]))
-        here = jax.nn.sigmoid(pose_out(params, z[pose[0], pose[1], pose[2]], [2 * j for j in range(k)]))
-        passable = given_passable(obs.image) if self.passable == "given" else sig[..., -1]
-        return goal, here, passable
+        goal = g * sig[..., :len(walk)]
+        if walk_in:
+            goal = goal.at[..., walk_in].set(jnp.maximum(sig[..., len(walk):len(walk) + len(walk_in)],
+                                                         goal[..., walk_in]))
+        at = jax.nn.sigmoid(pose_out(params, z[pose[0], pose[1], pose[2]],
+                                     [2 * j for j in range(k)] + [2 * j + 1 for j in stand]))
+        here, launch_here = at[:k], at[k:]
+        v = jnp.zeros(k, jnp.float32)
+        if len(stand):
+            v = v.at[stand].set(jnp.maximum(jnp.where(jnp.asarray(start[stand]), 0.0, here[stand]), g * launch_here))
+        if len(walk):
+            passable = given_passable(obs.image) if self.passable == "given" else sig[..., -1]
+            counts = tuple(sorted({int(rounds[j]) for j in walk}))
+            for n, m in zip(counts, reach(passable, pose, g, counts, tol), strict=True):
+                pos = [i for i, j in enumerate(walk) if rounds[j] == n]
+                v = v.at[walk[pos]].set((m[..., None] * goal[..., pos]).max(axis=(0, 1, 2)))
+        return jnp.where(jnp.asarray(start), jnp.maximum(here, v), v)
 
     def _passable(self, obs: SkillObs, logit) -> jax.Array:
         """float32[W, H, 4]: the passable map the reachability reads: the given rule, or the shared learned
