@@ -108,16 +108,29 @@ class AutoReset:
         batch = s.env_state.agent_dir.shape[0]
         if done.shape != (batch,):
             raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
-        key, k_pick, k_gen = jax.random.split(s.key, 3)
-        pool, cursor = s.pool, s.cursor
         if self.mode == "pool":
-            # refresh first, then read: the pool is written in place before the gather reads it
-            pool, cursor = self._refresh(pool, cursor, k_gen, s.t % self.period == self.period - 1)
-            idx = jax.random.randint(k_pick, (batch,), 0, self.pool_size)
-            env_state = _select(done, jax.tree.map(lambda p: p[idx], pool), env_state)
-        else:
-            env_state = _select(done, self.env.reset_batch(k_gen, batch), env_state)
-        return AutoResetState(env_state, pool, cursor, s.t + 1, key)
+            return self.restart_indexed(s, env_state, done)[0]
+        key, _, k_gen = jax.random.split(s.key, 3)
+        env_state = _select(done, self.env.reset_batch(k_gen, batch), env_state)
+        return AutoResetState(env_state, s.pool, s.cursor, s.t + 1, key)
+
+    def restart_indexed(self, s: AutoResetState, env_state: State, done: jax.Array):
+        """`restart` in pool mode, also saying where each restart came from, so a caller can keep its own
+        per-layout data (e.g. an embedding of every pool entry) in step with the pool: (state, idx [B]: the
+        pool entry each env would restart from, slot: the first of the `refresh` entries regenerated before
+        the draw, refreshed: whether they were)."""
+        if self.mode != "pool":
+            raise ValueError(f"AutoReset.restart_indexed needs mode='pool', got {self.mode!r}")
+        batch = s.env_state.agent_dir.shape[0]
+        if done.shape != (batch,):
+            raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
+        key, k_pick, k_gen = jax.random.split(s.key, 3)
+        # refresh first, then read: the pool is written in place before the gather reads it
+        now = s.t % self.period == self.period - 1
+        pool, cursor = self._refresh(s.pool, s.cursor, k_gen, now)
+        idx = jax.random.randint(k_pick, (batch,), 0, self.pool_size)
+        env_state = _select(done, jax.tree.map(lambda p: p[idx], pool), env_state)
+        return AutoResetState(env_state, pool, cursor, s.t + 1, key), idx, s.cursor, now
 
     def step(self, s: AutoResetState, actions: jax.Array) -> tuple[AutoResetState, AutoResetTimestep]:
         """Step every env; done ones restart. The Timestep carries the step's reward and flags, the

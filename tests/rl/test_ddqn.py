@@ -54,6 +54,9 @@ class OneHot:
 
     dim = 5
 
+    def __call__(self, params, obs):  # of an env state: state 0 (the test fills the replay itself)
+        return jnp.zeros(obs.carrying.shape[:-1] + (self.dim,)).at[..., 0].set(1.0)
+
 
 def _chain_trainer(discount="per_decision"):
     cfg = dataclasses.replace(TINY, batch_size=64, discount=discount, loss="mse")
@@ -131,6 +134,24 @@ def test_vmapped_seeds_equal_separate_runs_and_same_seed_same_result(maze_traine
     again = batched_fn(keys, hp)
     for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(batched), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_kept_embedding_equals_embedding_the_states_again(maze_trainer):
+    """Each step embeds its outcomes once and reads restarted envs' x from the pool's kept embeddings
+    (`Trainer._next_x`): after every step of a run in which episodes end and the pool is refreshed, `x` and
+    `pool_x` equal `_x` of the current states and of the pool."""
+    tr = maze_trainer
+    h = hparams(eps_decay_iters=1000, target_period=3)  # exploring: random skills end episodes
+    ts = jax.jit(lambda k: tr.init(k, h))(jax.random.PRNGKey(3))
+    step, embed = jax.jit(lambda t: tr.iteration(t, h)), jax.jit(lambda s: tr._x(tr._flat(s)))
+    ended = 0
+    for _ in range(60):  # past MultiRoom-N2-S4's 40-step budget, so every env restarts at least once
+        ts, m = step(ts)
+        ended += int(m["episodes"])
+        np.testing.assert_allclose(np.asarray(ts.x), np.asarray(embed(ts.envs.env_state)), atol=1e-6)
+    assert ended >= tr.cfg.n_envs and int(ts.envs.t.max()) >= tr.autoreset.period  # restarts and refreshes ran
+    np.testing.assert_allclose(np.asarray(ts.pool_x), np.asarray(jax.jit(tr._grouped_x)(ts.envs.pool)), atol=1e-6)
+    assert float(np.asarray(ts.x).std()) > 0.01  # values that vary: not a vacuous match
 
 
 @pytest.mark.parametrize("field,value", [("n_envs", 0), ("batch_size", -1), ("discount", "sometimes"),

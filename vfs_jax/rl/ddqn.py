@@ -126,6 +126,8 @@ class TrainState:
     opt_state: optax.OptState
     buffer: replay.Buffer
     envs: AutoResetState
+    x: object  # what the high level reads of the current env states (`Trainer._x`), kept from the last step
+    pool_x: object  # the same of every layout in each env group's restart pool [groups, pool, ...]
     key: jax.Array
     iters: jax.Array
     updates: jax.Array
@@ -199,8 +201,10 @@ class Trainer:
                              f"({len(self.library)}), got {self.gate_lo!r}")
         object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library)))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
+        # a few layouts regenerated every step (period 1) rather than more every few steps: under the caller's
+        # vmap over runs a refresh's `lax.cond` runs either way, and its embedding (`_pool_x`) costs per layout
         object.__setattr__(self, "autoreset", AutoReset.for_batch(self.env, self._per_shard(self.cfg.n_envs),
-                                                                  episode_len=ep_len))
+                                                                  period=1, episode_len=ep_len))
 
     def _per_shard(self, n: int) -> int:
         return n // self.cfg.env_shards
@@ -252,6 +256,27 @@ class Trainer:
         """What the replay holds of a state: Z(s) for a frozen embedding, the uint8 observation for an online one."""
         return skill_obs(states) if self.online else self._z(states)
 
+    def _grouped_x(self, states):
+        """`_x` of grouped states [groups, m, ...], as one batch."""
+        return self._groups(self._x(self._flat(states)))
+
+    def _next_x(self, ts: TrainState, envs: AutoResetState, x2, done, idx, slot, refreshed):
+        """(x of the restarted batch, pool_x): each step embeds its outcomes once (`x2`, the replay's z2) and
+        the pool's regenerated layouts; an env that restarted reads its new layout's x from `pool_x`. So the
+        next step's x equals `_x` of its states (tested) without a second embedding of the batch."""
+        r = self.autoreset.refresh
+        fresh = jax.tree.map(lambda p: jax.vmap(lambda q, c: jax.lax.dynamic_slice_in_dim(q, c, r, 0))(p, slot),
+                             envs.pool)
+        fx = self._grouped_x(fresh)
+        pool_x = jax.tree.map(lambda px, f: jax.vmap(
+            lambda q, g, c, now: jnp.where(now, jax.lax.dynamic_update_slice_in_dim(q, g, c, 0), q))(
+            px, f, slot, refreshed), ts.pool_x, fx)
+        picked = jax.tree.map(lambda px: jax.vmap(lambda q, i: q[i])(px, idx), pool_x)
+        d = self._groups(done)
+        x = jax.tree.map(lambda p, o: jnp.where(d.reshape(d.shape + (1,) * (o.ndim - 2)), p, o), picked,
+                         self._groups(x2))
+        return self._flat(x), shard.constrain(pool_x, self.mesh)
+
     def q_values(self, params, x):
         """Q(x, .) for replay inputs `x` (`_x`)."""
         if self.online:
@@ -291,8 +316,11 @@ class Trainer:
         keys = self._shard_keys(k_env)
         envs = shard.constrain(jax.vmap(lambda k: self.autoreset.reset(k, n_env))(keys), self.mesh)
         buffer = shard.constrain(jax.vmap(lambda _: replay.init(n_buf, example))(keys), self.mesh)
+        x = self._x(shard.constrain(self._flat(envs.env_state), self.mesh))
+        pool_x = shard.constrain(self._grouped_x(envs.pool), self.mesh)
         return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params), buffer=buffer,
-                          envs=envs, key=key, iters=jnp.int32(0), updates=jnp.int32(0), nan_step=jnp.int32(-1))
+                          envs=envs, x=x, pool_x=pool_x, key=key, iters=jnp.int32(0), updates=jnp.int32(0),
+                          nan_step=jnp.int32(-1))
 
     def _discount(self, k, gamma):
         return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
@@ -344,17 +372,20 @@ class Trainer:
         c = self.cfg
         key, k_eps, k_rand, k_upd = jax.random.split(ts.key, 4)
         states = shard.constrain(self._flat(ts.envs.env_state), self.mesh)
-        x = self._x(states)
+        x = ts.x  # `_x(states)`, embedded at the end of the previous step
         q = self.q_values(ts.params, x)
         z = None if self.online else x
         a = eps_greedy(k_eps, k_rand, q, epsilon(c, hp, ts.iters), self.runnable(z))
         res = self.execute_batch(states, a, z)
-        new = self._groups({"z": x, "a": a, "r": res.reward, "z2": self._x(res.state), "term": res.terminated,
+        x2 = self._x(res.state)
+        new = self._groups({"z": x, "a": a, "r": res.reward, "z2": x2, "term": res.terminated,
                             "trunc": res.truncated, "k": res.steps})
         buf = shard.constrain(jax.vmap(replay.add)(ts.buffer, new), self.mesh)
-        envs = shard.constrain(jax.vmap(self.autoreset.restart)(ts.envs, self._groups(res.state),
-                                                                 self._groups(res.done)), self.mesh)
-        ts = ts.replace(buffer=buf, envs=envs, key=key, iters=ts.iters + 1)
+        envs, idx, slot, refreshed = jax.vmap(self.autoreset.restart_indexed)(ts.envs, self._groups(res.state),
+                                                                              self._groups(res.done))
+        envs = shard.constrain(envs, self.mesh)
+        x_next, pool_x = self._next_x(ts, envs, x2, res.done, idx, slot, refreshed)
+        ts = ts.replace(buffer=buf, envs=envs, x=x_next, pool_x=pool_x, key=key, iters=ts.iters + 1)
         ready = buf.size.sum() >= c.learning_starts
 
         def learn(ts):
