@@ -2,10 +2,11 @@
 
 `make_train(cfg, env, embed, policy, library)` returns pure functions in PureJaxRL's manner:
 `init(key, hp) -> TrainState` and `chunk(state, hp) -> (state, metrics)`, a `lax.scan` of
-`cfg.iters_per_chunk` high-level steps, each: embed the batch of observations, pick skills
-epsilon-greedily from Q(Z, .), execute them (`vfs_jax.skills.execute`, up to tau low-level steps),
-embed the outcomes, write the transitions to the replay ring, restart finished episodes
-(`AutoReset.restart`) and take `cfg.updates_per_iter` gradient steps. Seeds and hyper-parameter
+`cfg.iters_per_chunk` high-level steps, each: read the batch's embedding (kept from the step before),
+pick skills epsilon-greedily from Q(Z, .), execute them (`vfs_jax.skills.execute`, up to tau low-level
+steps), embed the outcomes once, write the transitions to the replay ring, restart finished episodes
+(`AutoReset.restart_indexed`; a restarted env's embedding comes from the pool's, `Trainer._next_x`) and take
+`cfg.updates_per_iter` gradient steps. Seeds and hyper-parameter
 configs (`HParams`, arrays) are vmapped by the caller; the host side (`vfs_jax.run`) calls `chunk`
 between progress updates and checkpoints.
 
