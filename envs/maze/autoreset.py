@@ -42,6 +42,12 @@ class AutoResetTimestep(Timestep):
     final_state: State
 
 
+def _check_done(s: AutoResetState, done) -> None:
+    batch = s.env_state.agent_dir.shape[0]
+    if done.shape != (batch,):
+        raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
+
+
 def _select(done, new, old):
     expand = lambda x: done.reshape(done.shape + (1,) * (x.ndim - 1))
     return jax.tree.map(lambda n, o: jnp.where(expand(n), n, o), new, old)
@@ -105,13 +111,11 @@ class AutoReset:
 
     def restart(self, s: AutoResetState, env_state: State, done: jax.Array) -> AutoResetState:
         """`env_state` (batched) with every env where `done` restarted from a new layout."""
-        batch = s.env_state.agent_dir.shape[0]
-        if done.shape != (batch,):
-            raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
         if self.mode == "pool":
             return self.restart_indexed(s, env_state, done)[0]
+        _check_done(s, done)
         key, _, k_gen = jax.random.split(s.key, 3)
-        env_state = _select(done, self.env.reset_batch(k_gen, batch), env_state)
+        env_state = _select(done, self.env.reset_batch(k_gen, done.shape[0]), env_state)
         return AutoResetState(env_state, s.pool, s.cursor, s.t + 1, key)
 
     def restart_indexed(self, s: AutoResetState, env_state: State, done: jax.Array):
@@ -121,9 +125,8 @@ class AutoReset:
         the draw, refreshed: whether they were)."""
         if self.mode != "pool":
             raise ValueError(f"AutoReset.restart_indexed needs mode='pool', got {self.mode!r}")
+        _check_done(s, done)
         batch = s.env_state.agent_dir.shape[0]
-        if done.shape != (batch,):
-            raise ValueError(f"AutoReset.restart: done must have shape ({batch},) for this batch, got {done.shape}")
         key, k_pick, k_gen = jax.random.split(s.key, 3)
         # refresh first, then read: the pool is written in place before the gather reads it
         now = s.t % self.period == self.period - 1

@@ -261,7 +261,7 @@ class Trainer:
         """`_x` of grouped states [groups, m, ...], as one batch."""
         return self._groups(self._x(self._flat(states)))
 
-    def _next_x(self, ts: TrainState, envs: AutoResetState, x2, done, idx, slot, refreshed):
+    def _next_x(self, pool_x, envs: AutoResetState, x2, done, idx, slot, refreshed):
         """(x of the restarted batch, pool_x): each step embeds its outcomes once (`x2`, the replay's z2) and
         the pool's regenerated layouts; an env that restarted reads its new layout's x from `pool_x`. So the
         next step's x equals `_x` of its states (tested) without a second embedding of the batch."""
@@ -271,7 +271,7 @@ class Trainer:
         fx = self._grouped_x(fresh)
         pool_x = jax.tree.map(lambda px, f: jax.vmap(
             lambda q, g, c, now: jnp.where(now, jax.lax.dynamic_update_slice_in_dim(q, g, c, 0), q))(
-            px, f, slot, refreshed), ts.pool_x, fx)
+            px, f, slot, refreshed), pool_x, fx)
         picked = jax.tree.map(lambda px: jax.vmap(lambda q, i: q[i])(px, idx), pool_x)
         d = self._groups(done)
         x = jax.tree.map(lambda p, o: jnp.where(d.reshape(d.shape + (1,) * (o.ndim - 2)), p, o), picked,
@@ -385,7 +385,7 @@ class Trainer:
         envs, idx, slot, refreshed = jax.vmap(self.autoreset.restart_indexed)(ts.envs, self._groups(res.state),
                                                                               self._groups(res.done))
         envs = shard.constrain(envs, self.mesh)
-        x_next, pool_x = self._next_x(ts, envs, x2, res.done, idx, slot, refreshed)
+        x_next, pool_x = self._next_x(ts.pool_x, envs, x2, res.done, idx, slot, refreshed)
         ts = ts.replace(buffer=buf, envs=envs, x=x_next, pool_x=pool_x, key=key, iters=ts.iters + 1)
         ready = buf.size.sum() >= c.learning_starts
 
