@@ -328,6 +328,9 @@ def main(argv=None):
     ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
                     help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
                          "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
+    ap.add_argument("--explore-noop", action=argparse.BooleanOptionalAction, default=None,
+                    help="an env's skill after a one-step no-op is random, not greedy (DDQNConfig.explore_noop; "
+                         "vfs_jax/rl/explore.py); default: the preset's")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
                          "(default: all)")
@@ -360,6 +363,8 @@ def main(argv=None):
         preset = dataclasses.replace(preset, schedule=tuple((t, chunks, decay) for t in tasks))
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
+    if a.explore_noop is not None:
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, explore_noop=a.explore_noop))
     if a.action_mask:
         if not rep.with_z or rep.online:
             raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")

@@ -31,7 +31,8 @@ from flax import struct
 
 from envs.maze.autoreset import AutoReset, AutoResetState
 from vfs_jax import checks, shard
-from vfs_jax.rl import guard, replay
+from vfs_jax.rl import explore, guard, replay
+from vfs_jax.rl.explore import eps_greedy  # noqa: F401  (re-exported: evaluate and tests import it here)
 from vfs_jax.skills.executor import execute
 from vfs_jax.vfs import skill_obs
 
@@ -57,6 +58,8 @@ class DDQNConfig:
     max_grad_norm: float = 10.0
     eps_start: float = 1.0
     eps_end: float = 0.05
+    explore_noop: bool = False  # an env's skill after a one-step no-op (a skill that did not run) is random, not
+    # greedy (`vfs_jax.rl.explore`); off: the paper's epsilon-greedy alone
     action_mask: bool = False  # ablation: act and bootstrap only over skills with V_hat above `Trainer.gate_lo`
     # (0 without it): `Trainer.runnable`
     n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
@@ -133,6 +136,7 @@ class TrainState:
     iters: jax.Array
     updates: jax.Array
     nan_step: jax.Array  # first gradient update whose loss was not finite (-1: none)
+    noop: jax.Array  # bool[n_envs]: the env's last skill did not run (a one-step no-op) and its episode goes on
 
 
 def ddqn_targets(q_next_online, q_next_target, reward, discount, terminated, mask=None):
@@ -159,25 +163,11 @@ def n_step_batch(win: dict, disc: jax.Array) -> dict:
             "disc": at(before * disc)}
 
 
-def epsilon(cfg: DDQNConfig, hp: HParams, it):
-    frac = jnp.clip(it / jnp.maximum(hp.eps_decay_iters, 1), 0.0, 1.0)
-    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
-
-
-def eps_greedy(k_explore, k_random, q, eps, allowed=None):
-    """int32[n]: a uniformly random skill with probability eps, else the greedy one (training and evaluation).
-    `allowed` (bool[k] or bool[n, k], may be traced): pick only among these skills, greedy and random alike
-    (the zero-shot protocol's ignored skills, the action-mask ablation); a row with none allowed picks among
-    all; all True draws exactly what no mask draws."""
-    n, k = q.shape
-    explore = jax.random.uniform(k_explore, (n,)) < eps
-    uniform = jax.random.randint(k_random, (n,), 0, k)
-    if allowed is None:
-        return jnp.where(explore, uniform, jnp.argmax(q, axis=-1)).astype(jnp.int32)
-    allowed = jnp.broadcast_to(jnp.asarray(allowed, bool), q.shape)
-    allowed = allowed | ~allowed.any(-1, keepdims=True)
-    rand = jnp.where(allowed.all(-1), uniform, jax.random.categorical(k_random, jnp.where(allowed, 0.0, -jnp.inf)))
-    return jnp.where(explore, rand, jnp.argmax(jnp.where(allowed, q, -jnp.inf), axis=-1)).astype(jnp.int32)
+def epsilon(cfg: DDQNConfig, hp: HParams, it, noop=None):
+    """Epsilon at iteration `it`: the schedule's, or with `cfg.explore_noop` one per env, 1 where the env's last
+    skill was a no-op (`noop`, bool[n])."""
+    eps = explore.schedule(it, hp.eps_decay_iters, cfg.eps_start, cfg.eps_end)
+    return explore.after_noop(eps, noop) if cfg.explore_noop and noop is not None else eps
 
 
 @dataclass(frozen=True)
@@ -321,7 +311,7 @@ class Trainer:
         pool_x = shard.constrain(self._grouped_x(envs.pool), self.mesh)
         return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params), buffer=buffer,
                           envs=envs, x=x, pool_x=pool_x, key=key, iters=jnp.int32(0), updates=jnp.int32(0),
-                          nan_step=jnp.int32(-1))
+                          nan_step=jnp.int32(-1), noop=jnp.zeros(self.cfg.n_envs, bool))
 
     def _discount(self, k, gamma):
         return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
@@ -376,7 +366,7 @@ class Trainer:
         x = ts.x  # `_x(states)`, embedded at the end of the previous step
         q = self.q_values(ts.params, x)
         z = None if self.online else x
-        a = eps_greedy(k_eps, k_rand, q, epsilon(c, hp, ts.iters), self.runnable(z))
+        a = eps_greedy(k_eps, k_rand, q, epsilon(c, hp, ts.iters, ts.noop), self.runnable(z))
         res = self.execute_batch(states, a, z)
         x2 = self._x(res.state)
         new = self._groups({"z": x, "a": a, "r": res.reward, "z2": x2, "term": res.terminated,
@@ -386,7 +376,8 @@ class Trainer:
                                                                               self._groups(res.done))
         envs = shard.constrain(envs, self.mesh)
         x_next, pool_x = self._next_x(ts.pool_x, envs, x2, res.done, idx, slot, refreshed)
-        ts = ts.replace(buffer=buf, envs=envs, x=x_next, pool_x=pool_x, key=key, iters=ts.iters + 1)
+        ts = ts.replace(buffer=buf, envs=envs, x=x_next, pool_x=pool_x, key=key, iters=ts.iters + 1,
+                        noop=~res.ran & ~res.done)
         ready = buf.size.sum() >= c.learning_starts
 
         def learn(ts):
