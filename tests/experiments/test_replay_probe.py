@@ -1,0 +1,54 @@
+"""replay_probe on a hand-built checkpoint tree: the shares it reports against counts made by hand, and its
+refusals."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments import replay_probe
+from vfs_jax.rl.ddqn import QNetwork
+
+
+def _tree(runs=2, cap=8, k=13, hidden=(4,)):
+    rng = np.random.default_rng(0)
+    z = rng.random((runs, 1, cap, k)).astype(np.float32)
+    z2 = z.copy()
+    z2[:, :, :3] += 0.5  # slots 0-2 changed Z; the other five are no-ops
+    a = np.tile(np.array([0, 0, 11, 0, 4, 4, 4, 4], np.int32), (runs, 1, 1))
+    steps = np.tile(np.array([6, 2, 1, 1, 1, 1, 1, 1], np.int32), (runs, 1, 1))
+    r = np.zeros((runs, 1, cap), np.float32)
+    r[:, :, 2] = 0.9
+    ps = [QNetwork(hidden, k).init(jax.random.PRNGKey(i), jnp.zeros(k))["params"] for i in range(runs)]
+    params = jax.tree.map(lambda *x: np.stack(x), *ps)
+    return {"buffer": {"data": {"z": z, "z2": z2, "a": a, "k": steps, "r": r},
+                       "pos": np.zeros((runs, 1), np.int32), "size": np.full((runs, 1), cap, np.int32)},
+            "params": {"params": params}}, ps
+
+
+def test_probe_counts_match_the_hand_counts():
+    tree, ps = _tree()
+    res = replay_probe.probe(tree, (4,), last=8)
+    assert len(res) == 2
+    for run, r in enumerate(res):
+        assert r["transitions"] == 8 and r["rewarded"] == pytest.approx(1 / 8) and r["noop"] == pytest.approx(5 / 8)
+        s = {x["skill"]: x for x in r["skills"]}
+        assert s["GoTo(door)"]["taken_share"] == pytest.approx(3 / 8)
+        assert s["GoTo(door)"]["mean_steps"] == pytest.approx(3.0)
+        assert s["GoTo(door)"]["noop_share"] == pytest.approx(1 / 3)
+        assert s["GoTo(goal)"]["noop_share"] == 1.0 and s["OpenDoor"]["noop_share"] == 0.0
+        assert s["Pickup(key)"]["mean_steps"] is None  # never taken
+        q = QNetwork((4,), 13).apply({"params": ps[run]}, tree["buffer"]["data"]["z"][run, 0])
+        greedy = np.asarray(q).argmax(-1)
+        for o, x in enumerate(r["skills"]):
+            assert x["greedy_share"] == pytest.approx(np.mean(greedy == o))
+    assert replay_probe.probe(tree, (4,), last=3)[0]["transitions"] == 3  # newest first: slots 7, 6, 5
+
+
+def test_refusals(tmp_path):
+    with pytest.raises(SystemExit, match="no checkpoints"):
+        replay_probe.load(tmp_path)
+    tree, _ = _tree()
+    tree["buffer"]["data"]["z"] = np.zeros((2, 1, 8, 25, 25, 3), np.uint8)  # an online encoder's observations
+    with pytest.raises(SystemExit, match="holds observations"):
+        replay_probe.probe(tree, (4,), last=8)
