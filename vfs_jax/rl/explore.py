@@ -3,9 +3,9 @@
 Why the no-op rule (`DDQNConfig.explore_noop`): a skill that cannot run is a one-step no-op that leaves the
 state unchanged, so a greedy policy that picks one picks it again in the same state until epsilon breaks the
 loop. Where the Q-values are still flat once epsilon has decayed, the replay then fills with unchanged states
-and no reward and the values never separate: the seeds of the cpu-preset rows that never learn (session 23
-read it from their checkpoints: a MultiRoom-N10-S4 seed whose 50,000 replayed transitions were all no-ops
-with no reward, greedy GoTo(door) while facing the closed door it had walked to; README, DDQN section). With
+and no reward and the values never separate: the seeds of the cpu-preset rows that never learn
+(`experiments.replay_probe` on their checkpoints: a MultiRoom-N10-S4 seed whose 50,000 replayed transitions
+were all no-ops with no reward, greedy GoTo(door) while facing the closed door it had walked to). With
 the rule an env whose last skill did not run draws its next one at random, whatever the representation (the
 executor, not Z, says a skill did not run), and acts greedily again once something has changed.
 """
