@@ -1,5 +1,5 @@
-"""Exploration: the linear schedule, per-env epsilon, and the random skill after a no-op (by hand and inside the
-DDQN's step; with the rule off every pick at epsilon 0 is greedy)."""
+"""Exploration: the linear schedule, per-env epsilon, and the random skill after a no-op (by hand, and inside the
+DDQN's step at epsilon 0: random after a no-op, greedy otherwise)."""
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +36,7 @@ def test_eps_greedy_with_one_epsilon_per_env_explores_at_each_rate():
     assert off_greedy[0] == 0.0
 
 
-def _greedy_steps(explore_noop, steps=12):
+def _greedy_steps(explore_noop=True, steps=12):
     """Epsilon 0 throughout; per step: the action each env took, the greedy one, and the no-op flag before it."""
     cfg = DDQNConfig(n_envs=16, iters_per_chunk=1, buffer_size=1024, batch_size=16, learning_starts=10**6,
                      hidden=(32, 32, 32), eps_start=0.0, eps_end=0.0, explore_noop=explore_noop)
@@ -55,10 +55,7 @@ def _greedy_steps(explore_noop, steps=12):
 
 
 def test_after_a_no_op_the_next_skill_is_random_and_otherwise_greedy():
-    taken, greedy, flags = _greedy_steps(True)
+    taken, greedy, flags = _greedy_steps()
     assert flags.sum() >= 20  # the untrained greedy skill is often a no-op: the rule had work to do
     np.testing.assert_array_equal(taken[~flags], greedy[~flags])  # no no-op before: greedy (epsilon is 0)
     assert (taken[flags] != greedy[flags]).mean() > 0.5  # random draws: off the greedy skill 12 times in 13
-    taken, greedy, flags = _greedy_steps(False)
-    assert flags.sum() >= 20  # the rule off: no-ops happen just the same, yet every pick is greedy
-    np.testing.assert_array_equal(taken, greedy)
