@@ -37,8 +37,10 @@ def _earlier(meta, rows) -> str:
     old = {t: r["run"] for t, r in rows.items() if r.get("run", {}).get("command") not in (None, meta["command"])}
     if not old:
         return ""
+    rule = lambda r: ("" if r.get("explore_noop", False) == meta.get("explore_noop", False) else
+                      f" ({'with' if r.get('explore_noop') else 'without'} the random skill after a no-op)")
     return "\nRows from earlier calls (merged, same preset and skills): " + "; ".join(
-        f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`" for t, r in old.items()) + ".\n"
+        f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`{rule(r)}" for t, r in old.items()) + ".\n"
 
 
 def _repr(meta):
@@ -272,7 +274,7 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
         return {}, {}, {}, {}
     old = json.loads(f.read_text())
     keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
-    run = {k: old.get(k) for k in ("commit", "date", "command")}
+    run = {**{k: old.get(k) for k in ("commit", "date", "command")}, "explore_noop": old.get("explore_noop", False)}
     t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
     t2_file = results / "table2.json"
     t2 = json.loads(t2_file.read_text()).get("rows", {}) if t2_file.exists() else {}

@@ -90,6 +90,9 @@ _ONE = tuple(c for c in SWEEP_CPU if c["gamma"] == 0.95)
 # runs at 1.00 on MR10 / MR6; results/maze/learned, session 17). KeyCorridorGoal-S6R3 with 5 seeds (session 21):
 # 0.44 after 20 chunks / 1,000 iterations (seeds at 0.00-0.45 on the curve layouts), 0.85 after 40 / 4,000 (four
 # of five seeds at 0.8-1.0); so the 16x16 KeyCorridors take the longer schedule too.
+# Every preset draws a random skill after a no-op (DDQNConfig.explore_noop, session 23): with it all five seeds
+# learned KC7 (0.97 against 0.85) and MultiRoom-N10-S4 (1.00 against 0.80), where one seed in five had stayed in
+# greedy no-op loops without reward (`experiments.replay_probe`); `--no-explore-noop` is the paper's plain rule.
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
     (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"))
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
@@ -97,19 +100,20 @@ _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_peri
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 2,
                     DDQNConfig(n_envs=16, iters_per_chunk=20, buffer_size=4096, batch_size=64, learning_starts=128,
-                               hidden=(64, 64, 64)),
+                               hidden=(64, 64, 64), explore_noop=True),
                     chunks=2, eval_every=1, curve_cap=40, layouts=4,
                     sweep=({"lr": 1e-3, "gamma": 0.9, "eps_decay_iters": 20, "target_period": 20},),
                     transfer=("KeyCorridorGoal-S3R3", ("MultiRoom-N2-S4",)), results="runs/maze/smoke"),
     "cpu": Preset("cpu", TABLE1, 5,
                   DDQNConfig(n_envs=32, iters_per_chunk=200, buffer_size=50_000, batch_size=128, learning_starts=2000,
-                             updates_per_iter=4),
+                             updates_per_iter=4, explore_noop=True),
                   chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_ONE,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
                   schedule=_LONG),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
-                              learning_starts=5000, updates_per_iter=2, env_shards=8),  # envs on up to 8 GPUs
+                              learning_starts=5000, updates_per_iter=2, env_shards=8,  # envs on up to 8 GPUs
+                              explore_noop=True),
                    chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
                    transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
 }
@@ -403,7 +407,7 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "action_mask": a.action_mask,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,
             "repr_dir": repr_dir or None,

@@ -21,6 +21,7 @@ def test_smoke_preset_end_to_end(tmp_path):
     res = tmp_path / "results"
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["preset"] == "smoke" and t1["reduced"] and TASK in t1["rows"]
+    assert t1["explore_noop"] is True  # every preset draws a random skill after a no-op (DDQNConfig.explore_noop)
     row = t1["rows"][TASK]["eps_0.05"]
     assert row["n"] == SMOKE.layouts * SMOKE.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
     zs = json.loads((res / "table2.json").read_text())["rows"]["MultiRoom-N2-S4"]
@@ -120,6 +121,10 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     md = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {**t1, "MultiRoom-N6": row},
                    T.PAPER, T.PAPER_COL)
     assert "Rows from earlier calls" in md and "MultiRoom-N2-S4: commit aaa" in md and "MultiRoom-N6:" not in md
+    assert "no-op" not in md  # the same exploration rule: nothing to say
+    ruled = table1_md({**now, "explore_noop": True, "backend": "cpu", "device_kind": "cpu", "reduced": True},
+                      {**t1, "MultiRoom-N6": row}, T.PAPER, T.PAPER_COL)
+    assert "`python -m experiments.train_maze --x` (without the random skill after a no-op)" in ruled
     from experiments.maze_tables import table2_md
 
     new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()}}
