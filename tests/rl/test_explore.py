@@ -21,7 +21,8 @@ def test_schedule_falls_linearly_then_stays():
 
 def test_epsilon_is_one_after_a_no_op_only_with_the_rule():
     hp, noop = hparams(eps_decay_iters=100), jnp.array([True, False, True])
-    np.testing.assert_allclose(epsilon(DDQNConfig(explore_noop=True), hp, jnp.int32(400), noop), [1.0, 0.05, 1.0], rtol=1e-6)
+    ruled = epsilon(DDQNConfig(explore_noop=True), hp, jnp.int32(400), noop)
+    np.testing.assert_allclose(ruled, [1.0, 0.05, 1.0], rtol=1e-6)
     np.testing.assert_allclose(epsilon(DDQNConfig(), hp, jnp.int32(400), noop), 0.05, rtol=1e-6)
 
 
