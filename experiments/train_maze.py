@@ -31,7 +31,7 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_reprs as R
 from experiments import runinfo
-from experiments.maze_tables import earlier_rows, write_outputs
+from experiments.maze_tables import NOOP_EVAL, earlier_rows, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -220,22 +220,23 @@ class TaskRun:
             config.update(repr=rep.name, repr_dim=rep.dim)
         self.run = Run(out / task, config)
 
-    def _eval_fn(self, env):
-        """One compiled evaluation per env: all runs' params, any layouts of that env, eps and cap traced."""
-        if env.name not in self._evals:
+    def _eval_fn(self, env, after_noop=False):
+        """One compiled evaluation per env (and no-op rule): all runs' params, any layouts, eps and cap traced."""
+        if (env.name, after_noop) not in self._evals:
             tr = dataclasses.replace(self.trainer, env=env)
-            self._evals[env.name] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap, allowed: E.episodes(
-                tr, p, layouts, k, eps, cap, allowed), in_axes=(0, None, 0, None, None, None)))
-        return self._evals[env.name]
+            self._evals[env.name, after_noop] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap, allowed: E.episodes(
+                tr, p, layouts, k, eps, cap, allowed, after_noop), in_axes=(0, None, 0, None, None, None)))
+        return self._evals[env.name, after_noop]
 
-    def _eval(self, env, layouts, salt, eps, cap=None, skills="all"):
-        """`skills`: "all" (the library) or "target" (only `env`'s own skills: Table 2's protocol)."""
+    def _eval(self, env, layouts, salt, eps, cap=None, skills="all", after_noop=False):
+        """`skills`: "all" (the library) or "target" (only `env`'s own skills: Table 2's protocol); `after_noop`:
+        a random skill after a no-op (`E.episodes`)."""
         keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_real)
         keys = shard.put(shard.pad(keys, self.n_real, self.mesh), self.mesh)
         allowed = jnp.asarray(available(self.trainer.library, env.objects) if skills == "target"
                               else (True,) * len(self.trainer.library))
-        out = self._eval_fn(env)(self.state.params, layouts, keys, jnp.float32(eps), jnp.int32(cap or env.max_steps),
-                                 allowed)
+        out = self._eval_fn(env, after_noop)(self.state.params, layouts, keys, jnp.float32(eps),
+                                             jnp.int32(cap or env.max_steps), allowed)
         return jax.device_get(out)
 
     def train(self, stop_after: int | None = None):
@@ -278,11 +279,13 @@ class TaskRun:
         self.sweep_scores = [float(per_run[self.cfg_of_run == i].mean()) for i in range(len(self.p.sweep))]
         return int(np.argmax(self.sweep_scores))
 
-    def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all") -> dict:
-        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates); `skills` as `_eval`."""
+    def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all", after_noop: bool = False) -> dict:
+        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates); `skills`, `after_noop`
+        as `_eval`."""
         env = M.make(on)
         layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
-        ev = self._eval(env, layouts, 5, eps, skills=skills)  # every run (one compiled shape); the chosen config's
+        # every run (one compiled shape); the chosen config's seeds are scored
+        ev = self._eval(env, layouts, 5, eps, skills=skills, after_noop=after_noop)
         runs = self.cfg_of_run == cfg_index
         opt = np.broadcast_to(np.asarray(_optimal(on)(layouts)), ev["success"][runs].shape)
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
@@ -428,7 +431,9 @@ def main(argv=None):
         table1[task]["config"] = tr.p.sweep[best]
         table1[task]["chunks"] = tr.p.chunks
         table1[task]["train_s"] = tr.train_s
-        table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command")}
+        if preset.ddqn.explore_noop:  # the policy as it trained: greedy, but a random skill after a no-op
+            table1[task][NOOP_EVAL] = tr.evaluate(task, best, 0.0, after_noop=True)
+        table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command", "explore_noop")}
         sweep_log[task] = {"configs": list(tr.p.sweep), "validation_success": getattr(tr, "sweep_scores", None),
                            "chosen": best}
         curves[task] = tr.history
@@ -439,6 +444,8 @@ def main(argv=None):
             for t in preset.transfer[1]:  # the paper's protocol (the target's skills only), and all 13
                 table2[t] = {f"eps_{eps}": tr.evaluate(t, best, eps, "target") for eps in (0.05, 0.0)}
                 table2[t]["all_skills"] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
+                if preset.ddqn.explore_noop:
+                    table2[t][NOOP_EVAL] = tr.evaluate(t, best, 0.0, "target", after_noop=True)
                 table2[t].update(skills="target", run=table1[task]["run"])
         for t in table2:  # HRL-Target: the target task's own trained policy, once it exists
             if t in table1:

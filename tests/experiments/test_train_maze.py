@@ -13,6 +13,7 @@ from vfs_jax.run import CorruptCheckpoint
 
 SMOKE = T.PRESETS["smoke"]
 TASK = SMOKE.tasks[0]
+row_n = lambda p: p.layouts * p.seeds  # test episodes of a row
 
 
 def test_smoke_preset_end_to_end(tmp_path):
@@ -22,6 +23,9 @@ def test_smoke_preset_end_to_end(tmp_path):
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["preset"] == "smoke" and t1["reduced"] and TASK in t1["rows"]
     assert t1["explore_noop"] is True  # every preset draws a random skill after a no-op (DDQNConfig.explore_noop)
+    from experiments.maze_tables import NOOP_EVAL
+
+    assert t1["rows"][TASK][NOOP_EVAL]["n"] == row_n(SMOKE)  # and is also evaluated the way it trained
     row = t1["rows"][TASK]["eps_0.05"]
     assert row["n"] == SMOKE.layouts * SMOKE.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
     zs = json.loads((res / "table2.json").read_text())["rows"]["MultiRoom-N2-S4"]
@@ -125,6 +129,14 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     ruled = table1_md({**now, "explore_noop": True, "backend": "cpu", "device_kind": "cpu", "reduced": True},
                       {**t1, "MultiRoom-N6": row}, T.PAPER, T.PAPER_COL)
     assert "`python -m experiments.train_maze --x` (without the random skill after a no-op)" in ruled
+    from experiments.maze_tables import NOOP_EVAL, NOOP_HEAD
+
+    assert NOOP_HEAD not in ruled  # no row evaluated with the rule: no column
+    both = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True},
+                     {**t1, "MultiRoom-N6": {**row, NOOP_EVAL: {**row["eps_0.0"], "success": 0.5, "spl": 0.4}}},
+                     T.PAPER, T.PAPER_COL)
+    assert NOOP_HEAD in both and "| 0.50 [0.90, 1.00] (0.40) |" in both
+    assert next(x for x in both.splitlines() if x.startswith("| MultiRoom-N2-S4 ")).endswith("|  |")  # an old row
     from experiments.maze_tables import table2_md
 
     new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()}}

@@ -8,37 +8,40 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze.bfs import optimal_steps
+from vfs_jax.rl import explore
 from vfs_jax.rl.ddqn import Trainer, eps_greedy
 
 
-def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None):
+def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None, after_noop: bool = False):
     """Run one episode from each layout (batched `State`) with epsilon-greedy Q(Z, .): success, low-level
     steps and skills used, each [N]. An episode ends as the env ends it (terminated or max_steps), or after
     `cap` decisions (may be traced; default max_steps, which no episode can exceed: every skill costs at
     least one low-level step). `allowed` (bool[k], may be traced): the skills the policy picks among
-    (`vfs_jax.skills.available`: a zero-shot target's own skills); default all."""
+    (`vfs_jax.skills.available`: a zero-shot target's own skills); default all. `after_noop` (static): the
+    skill after a one-step no-op is random, as in training with `DDQNConfig.explore_noop`."""
     n = layouts.agent_dir.shape[0]
     cap = tr.env.max_steps if cap is None else cap
 
     def more(c):
-        _, done, *_, t = c
+        _, done, *_, t, _ = c  # (..., decisions, last skill a no-op)
         return (t < cap) & ~jnp.all(done)
 
     def body(c):
-        states, done, success, steps, skills, key, t = c
+        states, done, success, steps, skills, key, t, noop = c
         key, k1, k2 = jax.random.split(key, 3)
         q, z = tr.act(params, states)
-        res = tr.execute_batch(states, eps_greedy(k1, k2, q, eps, tr.runnable(z, allowed)), z)
+        e = explore.after_noop(eps, noop) if after_noop else eps
+        res = tr.execute_batch(states, eps_greedy(k1, k2, q, e, tr.runnable(z, allowed)), z)
         live = ~done
         states = jax.tree.map(lambda new, old: jnp.where(live.reshape((n,) + (1,) * (new.ndim - 1)), new, old),
                               res.state, states)
         success = success | (live & res.terminated & (res.reward > 0))
         return (states, done | (live & res.done), success, steps + jnp.where(live, res.steps, 0),
-                skills + live.astype(jnp.int32), key, t + 1)
+                skills + live.astype(jnp.int32), key, t + 1, ~res.ran)
 
     z0 = jnp.zeros(n, jnp.int32)
-    init = (layouts, jnp.zeros(n, bool), jnp.zeros(n, bool), z0, z0, key, jnp.int32(0))
-    _, _, success, steps, skills, _, _ = jax.lax.while_loop(more, body, init)
+    init = (layouts, jnp.zeros(n, bool), jnp.zeros(n, bool), z0, z0, key, jnp.int32(0), jnp.zeros(n, bool))
+    _, _, success, steps, skills, _, _, _ = jax.lax.while_loop(more, body, init)
     return {"success": success, "steps": steps, "skills": skills}
 
 
