@@ -16,6 +16,8 @@ Choices the paper leaves open (documented in docs/ARCHITECTURE.md, measured in r
 - SMDP discounting: `discount="per_step"` bootstraps with gamma ** k for a skill that used k low-level
   steps, `"per_decision"` with gamma per skill.
 - Bootstrap through truncation (the episode budget ran out), never through termination.
+- Exploration: epsilon-greedy on a linear schedule; with `explore_noop` (on in every `train_maze` preset) an
+  env's skill after a one-step no-op is random (`vfs_jax.rl.explore` says why).
 - A NaN or inf loss is never applied: the update is skipped and `nan_step` records the first one, so
   the host stops with an error naming it.
 """
