@@ -17,8 +17,12 @@ NOOP_EVAL = "eps_0.0_after_noop"  # a row's greedy evaluation with a random skil
 NOOP_HEAD = "greedy, random skill after a no-op: success (SPL)"
 
 
-def _noop_cell(r) -> str:
-    return f"{_fmt(r[NOOP_EVAL])} ({r[NOOP_EVAL]['spl']:.2f})" if NOOP_EVAL in r else ""
+def _noop_columns(rows):
+    """(header suffix, separator suffix, row -> cell suffix) of the no-op rule's column: empty where no row has it."""
+    if not any(NOOP_EVAL in r for r in rows.values()):
+        return "", "", lambda r: ""
+    cell = lambda r: f" {_fmt(r[NOOP_EVAL])} ({r[NOOP_EVAL]['spl']:.2f}) |" if NOOP_EVAL in r else "  |"
+    return f" {NOOP_HEAD} |", "---|", cell
 
 
 def _fmt(r):
@@ -108,15 +112,14 @@ def table1_md(meta, rows, paper, cols) -> str:
         if path.exists():
             ceiling.update({r["task"]: r for r in json.loads(path.read_text()).get("rows", [])})
     row = paper_row(meta)
-    noop = any(NOOP_EVAL in r for r in rows.values())
+    head, sep, cell = _noop_columns(rows)
     out = [f"# Table 1: success rate (and SPL) of {row} + DDQN\n\n", _header(meta),
            "Success over held-out layouts x seeds with a 95% Wilson interval, evaluation epsilon 0.05 (DQN's "
            "convention) and 0 (greedy); SPL against `envs.maze.bfs.optimal_steps`. "
            + row_note(meta) + "\n\n",
            f"| task | paper {row} | ours, {vfs_label(meta)} (eps 0.05) | ours (eps 0) | SPL ours | SPL paper | "
            "skills/ep | "
-           "scripted ceiling | n |" + (f" {NOOP_HEAD} |" if noop else "")
-           + "\n|---|---|---|---|---|---|---|---|---|" + ("---|" if noop else "") + "\n"]
+           f"scripted ceiling | n |{head}\n|---|---|---|---|---|---|---|---|---|{sep}\n"]
     for task, r in rows.items():
         col = cols[task]
         ps = paper_value(paper, "table1_success", row, col)
@@ -127,8 +130,7 @@ def table1_md(meta, rows, paper, cols) -> str:
         ceil = ceiling.get(task, {}).get("success")
         out.append(f"| {task} | {'' if ps is None else f'{ps:.2f}'} | {_fmt(e)} | {_fmt(g)} | {e['spl']:.2f} | "
                    f"{'' if spl_p is None else f'{spl_p:.2f}'} | {e['mean_skills']:.1f} | "
-                   f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |" + (f" {_noop_cell(r)} |" if noop else "")
-                   + "\n")
+                   f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |{cell(r)}\n")
     out.append("\nKeyCorridor-* ends on picking up the ball (MiniGrid's task), KeyCorridorGoal-* on reaching the goal "
                "square that replaces it; the paper's KC columns are shown beside both.\n")
     out.append(_earlier(meta, rows))
@@ -149,7 +151,7 @@ def zero_shot(row: dict) -> tuple[dict | None, dict]:
 def table2_md(meta, rows, transfer, paper) -> str:
     p2 = paper["table2_zero_shot_from_KC7_success"]
     out = ["# Table 2: zero-shot transfer\n\n", _header(meta)]
-    noop = any(NOOP_EVAL in r for r in rows.values())
+    head, sep, cell = _noop_columns(rows)
     if not rows:
         return "".join(out + ["Not run in this invocation (the source task was not trained).\n"])
     out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets. As in the paper (§5.2: \"we "
@@ -157,9 +159,8 @@ def table2_md(meta, rows, transfer, paper) -> str:
                "(`vfs_jax.skills.available`: those whose object the target's generator places; for MultiRoom "
                "GoTo(door), GoTo(goal), OpenDoor, UnlockDoor); the last columns let it pick any of the 13.\n\n"
                f"| target | paper {paper_row(meta)} | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) "
-               "| SPL | ours, all 13 skills (eps 0.05) | (eps 0) | ours HRL-Target |"
-               + (f" {NOOP_HEAD} |" if noop else "")
-               + "\n|---|---|---|---|---|---|---|---|---|" + ("---|" if noop else "") + "\n")
+               f"| SPL | ours, all 13 skills (eps 0.05) | (eps 0) | ours HRL-Target |{head}\n"
+               f"|---|---|---|---|---|---|---|---|---|{sep}\n")
     cols = {"MultiRoom-N4-S5": "MR4", "MultiRoom-N10-S4": "MR10"}
     for t, r in rows.items():
         c = cols.get(t)
@@ -172,7 +173,7 @@ def table2_md(meta, rows, transfer, paper) -> str:
         mine = (f"{_fmt(ours['eps_0.05'])} | {_fmt(ours['eps_0.0'])} | {ours['eps_0.05']['spl']:.2f}" if ours
                 else "not measured (an earlier run) | | ")
         out.append(f"| {t} | {pv} | {ph} | {mine} | {_fmt(every['eps_0.05'])} | {_fmt(every['eps_0.0'])} | {tgt} |"
-                   + (f" {_noop_cell(r)} |" if noop else "") + "\n")
+                   f"{cell(r)}\n")
     out.append(_earlier(meta, rows))
     return "".join(out)
 

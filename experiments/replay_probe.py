@@ -13,6 +13,7 @@ import argparse
 import json
 import pathlib
 
+import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -48,9 +49,7 @@ def probe(tree, hidden, last: int) -> list[dict]:
         idx = (int(tree["buffer"]["pos"][run, 0]) - 1 - np.arange(n)) % cap
         z, a, k, r = (data[f][run, 0][idx] for f in ("z", "a", "k", "r"))
         noop = np.abs(data["z2"][run, 0][idx] - z).max(-1) < 1e-6
-        params = {"params": {name: {w: v[run] for w, v in layer.items()}
-                             for name, layer in tree["params"]["params"].items()}}
-        q = np.asarray(net.apply(params, z))
+        q = np.asarray(net.apply(jax.tree.map(lambda v: v[run], tree["params"]), z))
         greedy = q.argmax(-1)
         skills = []
         for o, name in enumerate(names):
