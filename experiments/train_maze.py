@@ -69,7 +69,8 @@ class Preset:
         """This preset with the task's own training length and exploration schedule, if it has one."""
         for name, chunks, decay in self.schedule:
             if name == task:
-                sweep = tuple({**c, "eps_decay_iters": decay} for c in self.sweep)
+                swept = len({c["eps_decay_iters"] for c in self.sweep}) > 1  # a sweep over it (--sweep) stays
+                sweep = self.sweep if swept else tuple({**c, "eps_decay_iters": decay} for c in self.sweep)
                 return dataclasses.replace(self, chunks=chunks, sweep=sweep, schedule=())
         return self
 
@@ -117,6 +118,29 @@ PRESETS = {
                    chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
                    transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
 }
+
+
+SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}
+
+
+def sweep_grid(spec: str, base: tuple[dict, ...]) -> tuple[dict, ...]:
+    """`KEY=V1,V2;KEY=...` -> every base config with those HParams values, the product of the lists (so a sweep
+    of target period x gamma is one vmapped run); keys: SWEEP_KEYS."""
+    configs = list(base)
+    for part in (x for x in spec.split(";") if x.strip()):
+        key, eq, values = part.partition("=")
+        key = key.strip()
+        if not eq or key not in SWEEP_KEYS:
+            raise ValueError(f"--sweep: {part!r} is not KEY=V1,V2 with KEY one of {', '.join(SWEEP_KEYS)}")
+        try:
+            vals = [SWEEP_KEYS[key](v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            kind = SWEEP_KEYS[key].__name__
+            raise ValueError(f"--sweep: the values of {key} must be {kind}s, got {values!r}") from None
+        if not vals or any(v <= 0 for v in vals):
+            raise ValueError(f"--sweep: {key} needs one or more values > 0, got {values!r}")
+        configs = [{**c, key: v} for c in configs for v in vals]
+    return tuple(configs)
 
 
 def _hp_grid(sweep, seeds):
@@ -320,9 +344,11 @@ def main(argv=None):
                     help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
                          "missing)")
     ap.add_argument("--seeds", type=int, default=None)
-    ap.add_argument("--sweep", choices=("preset", "gamma"), default="preset",
+    ap.add_argument("--sweep", default="preset", metavar="preset|gamma|KEY=V1,V2[;KEY=...]",
                     help="the configs vmapped beside the seeds: the preset's (cpu: one, fixed by the recorded "
-                         "sweeps; full: lr x gamma) or gamma 0.9 / 0.95 at lr 1e-3 (the cpu sweeps recorded before)")
+                         "sweeps; full: lr x gamma), gamma 0.9 / 0.95 at lr 1e-3 (the cpu sweeps recorded before), or "
+                         "the preset's config with the product of the values given (keys: "
+                         + ", ".join(SWEEP_KEYS) + "; e.g. 'target_period=100,500;gamma=0.9,0.95')")
     ap.add_argument("--out", default=None, help="checkpoint folder (default runs/maze/<preset>)")
     ap.add_argument("--results", default=None, help="where the tables go (default: the preset's; smoke: under --out)")
     ap.add_argument("--critic-gate", action=argparse.BooleanOptionalAction, default=None,
@@ -362,6 +388,11 @@ def main(argv=None):
         preset = dataclasses.replace(preset, seeds=a.seeds)
     if a.sweep == "gamma":
         preset = dataclasses.replace(preset, sweep=SWEEP_CPU)
+    elif a.sweep != "preset":
+        try:
+            preset = dataclasses.replace(preset, sweep=sweep_grid(a.sweep, preset.sweep))
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
     if a.schedule:
         parts = a.schedule.split(":")
         if len(parts) != 2 or not all(v.isdigit() and int(v) >= 1 for v in parts):

@@ -1,6 +1,7 @@
 """`train_maze --preset smoke` end to end; resume after an interruption equals an uninterrupted run; a
 folder of another config is refused; a damaged checkpoint gives a clear error and is left in place."""
 
+import dataclasses
 import json
 import pathlib
 
@@ -154,6 +155,28 @@ def test_a_bad_schedule_is_refused_before_any_work(bad, capsys):
 
     with pytest.raises(SystemExit, match="--schedule must be CHUNKS:EPS_DECAY"):
         train_maze.main(["--preset", "smoke", "--schedule", bad])
+
+
+def test_a_sweep_grid_is_the_product_of_its_values_over_the_preset_config():
+    base = T.PRESETS["cpu"].sweep
+    grid = T.sweep_grid("target_period=100,500; gamma=0.9,0.95", base)
+    assert [(c["target_period"], c["gamma"]) for c in grid] == [(100, 0.9), (100, 0.95), (500, 0.9), (500, 0.95)]
+    assert all(c["lr"] == base[0]["lr"] and isinstance(c["target_period"], int) for c in grid)
+    hp, cfg_of_run = T._hp_grid(grid, 2)  # config-major, seeds inside
+    assert hp.target_period.tolist() == [100, 100, 100, 100, 500, 500, 500, 500] and cfg_of_run.tolist() == [
+        0, 0, 1, 1, 2, 2, 3, 3]
+    # a task's own schedule replaces epsilon's decay unless the sweep varies it
+    kc = dataclasses.replace(T.PRESETS["cpu"], sweep=grid).for_task("KeyCorridor-S3R3")
+    assert {c["eps_decay_iters"] for c in kc.sweep} == {6000} and len(kc.sweep) == 4
+    swept = dataclasses.replace(T.PRESETS["cpu"], sweep=T.sweep_grid("eps_decay_iters=3000,9000", base))
+    assert [c["eps_decay_iters"] for c in swept.for_task("KeyCorridor-S3R3").sweep] == [3000, 9000]
+
+
+@pytest.mark.parametrize("bad, msg", [("tau=1,2", "KEY one of"), ("lr", "KEY one of"),
+                                      ("target_period=1.5", "must be ints"), ("lr=", "one or more values")])
+def test_a_bad_sweep_is_refused_before_any_work(bad, msg):
+    with pytest.raises(SystemExit, match=msg):
+        T.main(["--preset", "smoke", "--sweep", bad])
 
 
 def test_action_mask_ablation_is_labelled_and_refused_without_z():
