@@ -64,15 +64,26 @@ class Preset:
     transfer: tuple[str, tuple[str, ...]] | None  # (source task, target tasks)
     results: str  # where the tables go
     schedule: tuple[tuple[str, int, int], ...] = ()  # (task, chunks, eps_decay_iters) overrides per task
+    task_hp: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()  # (task, ((HParams key, value), ...))
 
     def for_task(self, task: str) -> "Preset":
-        """This preset with the task's own training length and exploration schedule, if it has one."""
-        for name, chunks, decay in self.schedule:
-            if name == task:
-                swept = len({c["eps_decay_iters"] for c in self.sweep}) > 1  # a sweep over it (--sweep) stays
-                sweep = self.sweep if swept else tuple({**c, "eps_decay_iters": decay} for c in self.sweep)
-                return dataclasses.replace(self, chunks=chunks, sweep=sweep, schedule=())
-        return self
+        """This preset with the task's own training length, exploration schedule and HParams values, where it has
+        them; a value the sweep varies (`--sweep`) stays swept."""
+        sched = {name: (chunks, decay) for name, chunks, decay in self.schedule}
+        over = dict(dict(self.task_hp).get(task, ()))
+        if task in sched:
+            over = {"eps_decay_iters": sched[task][1], **over}
+        if task not in sched and not over:
+            return self
+        over = {k: v for k, v in over.items() if len({c[k] for c in self.sweep}) == 1}
+        sweep = tuple({**c, **over} for c in self.sweep)
+        return dataclasses.replace(self, chunks=sched.get(task, (self.chunks,))[0], sweep=sweep, schedule=(),
+                                   task_hp=())
+
+    def without_task_hp(self, keys) -> "Preset":
+        """This preset with no per-task value for `keys` (the ones a `--sweep` sets for every task)."""
+        hp = tuple((t, tuple((k, v) for k, v in kv if k not in keys)) for t, kv in self.task_hp)
+        return dataclasses.replace(self, task_hp=hp)
 
 
 # The cpu preset's config, fixed by the sweeps recorded so far: a first 4-config cpu run (lr 2.5e-4 / 1e-3 x
@@ -387,12 +398,14 @@ def main(argv=None):
             raise SystemExit("--seeds must be >= 1")
         preset = dataclasses.replace(preset, seeds=a.seeds)
     if a.sweep == "gamma":
-        preset = dataclasses.replace(preset, sweep=SWEEP_CPU)
+        preset = dataclasses.replace(preset.without_task_hp({"gamma"}), sweep=SWEEP_CPU)
     elif a.sweep != "preset":
         try:
-            preset = dataclasses.replace(preset, sweep=sweep_grid(a.sweep, preset.sweep))
+            grid = sweep_grid(a.sweep, preset.sweep)
         except ValueError as e:
             raise SystemExit(str(e)) from None
+        keys = {part.partition("=")[0].strip() for part in a.sweep.split(";") if part.strip()}
+        preset = dataclasses.replace(preset.without_task_hp(keys), sweep=grid)
     if a.schedule:
         parts = a.schedule.split(":")
         if len(parts) != 2 or not all(v.isdigit() and int(v) >= 1 for v in parts):

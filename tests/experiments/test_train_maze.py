@@ -172,6 +172,19 @@ def test_a_sweep_grid_is_the_product_of_its_values_over_the_preset_config():
     assert [c["eps_decay_iters"] for c in swept.for_task("KeyCorridor-S3R3").sweep] == [3000, 9000]
 
 
+def test_per_task_hparams_apply_to_their_task_only_and_yield_to_a_sweep():
+    cpu = T.PRESETS["cpu"]
+    p = dataclasses.replace(cpu, task_hp=(("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),))
+    kc = p.for_task("KeyCorridor-S3R3")
+    assert [(c["gamma"], c["target_period"], c["eps_decay_iters"]) for c in kc.sweep] == [(0.9, 100, 6000)]
+    assert kc.chunks == 60 and kc.task_hp == () and p.for_task("MultiRoom-N2-S4").sweep == cpu.sweep
+    # a sweep over a key keeps its values; a --sweep's keys drop the task's own values for them
+    swept = dataclasses.replace(p, sweep=T.sweep_grid("gamma=0.8,0.95", cpu.sweep)).for_task("KeyCorridor-S3R3")
+    assert [(c["gamma"], c["target_period"]) for c in swept.sweep] == [(0.8, 100), (0.95, 100)]
+    mine = p.without_task_hp({"target_period"}).for_task("KeyCorridor-S3R3")
+    assert [(c["gamma"], c["target_period"]) for c in mine.sweep] == [(0.9, cpu.sweep[0]["target_period"])]
+
+
 @pytest.mark.parametrize("bad, msg", [("tau=1,2", "KEY one of"), ("lr", "KEY one of"),
                                       ("target_period=1.5", "must be ints"), ("lr=", "one or more values")])
 def test_a_bad_sweep_is_refused_before_any_work(bad, msg):
