@@ -105,6 +105,15 @@ _ONE = tuple(c for c in SWEEP_CPU if c["gamma"] == 0.95)
 # Every preset draws a random skill after a no-op (DDQNConfig.explore_noop, session 23): with it all five seeds
 # learned KC7 (0.97 against 0.85) and MultiRoom-N10-S4 (1.00 against 0.80), where one seed in five had stayed in
 # greedy no-op loops without reward (`experiments.replay_probe`); `--no-explore-noop` is the paper's plain rule.
+# Per-task values from the session-24 sweeps (`--seeds 2 --sweep 'target_period=100,500;gamma=0.9,0.95'`,
+# results/maze/sweep_s24): a greedy pick that cannot run is a self-loop Z' = Z whose DDQN target is gamma times its
+# own value, so an overestimated no-op shrinks only by gamma per target update; with 500-iteration periods the
+# greedy ball-KeyCorridor-S3R3 policy still looped at test. Validation success, gamma 0.9 / tp 100 first:
+# KeyCorridor-S3R3 1.0, 1.0 (gamma 0.95 / tp 100), 1.0 (0.9 / 500), 0.225 (0.95 / 500, the preset before);
+# KeyCorridorGoal-S6R3 0.775, 1.0, 1.0, 0.975. The 16x16 ball task takes the 7x7 one's choice.
+_TASK_HP = (("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),
+            ("KeyCorridor-S6R3", (("gamma", 0.9), ("target_period", 100))),
+            ("KeyCorridorGoal-S6R3", (("target_period", 100),)))
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
     (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"))
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
@@ -121,7 +130,7 @@ PRESETS = {
                              updates_per_iter=4, explore_noop=True),
                   chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_ONE,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
-                  schedule=_LONG),
+                  schedule=_LONG, task_hp=_TASK_HP),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
                               learning_starts=5000, updates_per_iter=2, env_shards=8,  # envs on up to 8 GPUs
