@@ -110,10 +110,10 @@ _ONE = tuple(c for c in SWEEP_CPU if c["gamma"] == 0.95)
 # own value, so an overestimated no-op shrinks only by gamma per target update; with 500-iteration periods the
 # greedy ball-KeyCorridor-S3R3 policy still looped at test. Validation success, gamma 0.9 / tp 100 first:
 # KeyCorridor-S3R3 1.0, 1.0 (gamma 0.95 / tp 100), 1.0 (0.9 / 500), 0.225 (0.95 / 500, the preset before);
-# KeyCorridorGoal-S6R3 0.775, 1.0, 1.0, 0.975. The 16x16 ball task takes its goal twin's choice: the 7x7 one's
-# (gamma 0.9 / 100) left all 5 seeds of KeyCorridor-S6R3 near 0 on the curve layouts (results/maze/s24).
+# KeyCorridorGoal-S6R3 0.775, 1.0, 1.0, 0.975. The 16x16 ball task KeyCorridor-S6R3 keeps 0.95 / 500: with 5 seeds
+# at 0.9 / 100 it read 0.37 (results/maze/s24), at 0.95 / 100 its curve layouts read 0-0.8 at chunk 40
+# (results/maze/s24_g95), against 0.86 at 0.95 / 500 (results/maze/learned).
 _TASK_HP = (("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),
-            ("KeyCorridor-S6R3", (("target_period", 100),)),
             ("KeyCorridorGoal-S6R3", (("target_period", 100),)))
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
     (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"))

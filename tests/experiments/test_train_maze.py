@@ -69,8 +69,8 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     kc = cpu.for_task("KeyCorridorGoal-S3R3")
     assert kc.chunks == 60 and all(c["eps_decay_iters"] == 6000 for c in kc.sweep)
     assert [dict(c, eps_decay_iters=0) for c in kc.sweep] == [dict(c, eps_decay_iters=0) for c in cpu.sweep]
-    # the session-24 sweeps' per-task values: the ball KeyCorridors gamma 0.9 / target period 100, KC7 period 100
-    for t, gamma, period in (("KeyCorridor-S3R3", 0.9, 100), ("KeyCorridor-S6R3", 0.95, 100),
+    # the session-24 sweeps' per-task values: ball KeyCorridor-S3R3 gamma 0.9 / target period 100, KC7 period 100
+    for t, gamma, period in (("KeyCorridor-S3R3", 0.9, 100), ("KeyCorridor-S6R3", 0.95, 500),
                              ("KeyCorridorGoal-S6R3", 0.95, 100), ("MultiRoom-N10-S4", 0.95, 500)):
         assert [(c["gamma"], c["target_period"]) for c in cpu.for_task(t).sweep] == [(gamma, period)], t
     for mr in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"):
