@@ -144,13 +144,23 @@ PRESETS = {
 SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}
 
 
+def _sweep_parts(spec: str):
+    """(part, KEY, '=' or '', values) for each `;`-separated part of a `--sweep` spec."""
+    for part in (x for x in spec.split(";") if x.strip()):
+        key, eq, values = part.partition("=")
+        yield part, key.strip(), eq, values
+
+
+def sweep_keys(spec: str) -> set[str]:
+    """The HParams keys a `--sweep KEY=...` spec sets."""
+    return {key for _, key, _, _ in _sweep_parts(spec)}
+
+
 def sweep_grid(spec: str, base: tuple[dict, ...]) -> tuple[dict, ...]:
     """`KEY=V1,V2;KEY=...` -> every base config with those HParams values, the product of the lists (so a sweep
     of target period x gamma is one vmapped run); keys: SWEEP_KEYS."""
     configs = list(base)
-    for part in (x for x in spec.split(";") if x.strip()):
-        key, eq, values = part.partition("=")
-        key = key.strip()
+    for part, key, eq, values in _sweep_parts(spec):
         if not eq or key not in SWEEP_KEYS:
             raise ValueError(f"--sweep: {part!r} is not KEY=V1,V2 with KEY one of {', '.join(SWEEP_KEYS)}")
         try:
@@ -414,8 +424,7 @@ def main(argv=None):
             grid = sweep_grid(a.sweep, preset.sweep)
         except ValueError as e:
             raise SystemExit(str(e)) from None
-        keys = {part.partition("=")[0].strip() for part in a.sweep.split(";") if part.strip()}
-        preset = dataclasses.replace(preset.without_task_hp(keys), sweep=grid)
+        preset = dataclasses.replace(preset.without_task_hp(sweep_keys(a.sweep)), sweep=grid)
     if a.schedule:
         parts = a.schedule.split(":")
         if len(parts) != 2 or not all(v.isdigit() and int(v) >= 1 for v in parts):
