@@ -300,6 +300,18 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
     return t1, t2, sweeps, curves
 
 
+def merged_rows(results: pathlib.Path, meta: dict, tasks, table1, table2, sweeps, curves):
+    """This call's rows over the folder's other rows of the same kind as they are now (read again at each write,
+    so rows another call wrote meanwhile for other tasks are kept); Table 2 is this call's when it trained the
+    source, else the folder's. Each Table 2 row gains its target's own policy (HRL-Target) where Table 1 has it."""
+    old1, old2, old_sweeps, old_curves = earlier_rows(results, meta, tasks)
+    t1, t2 = {**old1, **table1}, dict(table2 or old2)
+    for t in t2:
+        if t in t1:
+            t2[t] = {**t2[t], "hrl_target": t1[t]["eps_0.05"]}
+    return t1, t2, {**old_sweeps, **sweeps}, {**old_curves, **curves}
+
+
 def write_outputs(results, meta, preset, table1, table2, sweep_log, curves):
     from experiments.train_maze import PAPER, PAPER_COL
 

@@ -31,7 +31,7 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_reprs as R
 from experiments import runinfo
-from experiments.maze_tables import NOOP_EVAL, earlier_rows, write_outputs
+from experiments.maze_tables import NOOP_EVAL, merged_rows, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -141,7 +141,8 @@ PRESETS = {
 }
 
 
-SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}
+SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}  # HParams' fields, typed
+assert set(SWEEP_KEYS) == {f.name for f in dataclasses.fields(HParams)}, "SWEEP_KEYS must name every HParams field"
 
 
 def _sweep_parts(spec: str):
@@ -170,6 +171,8 @@ def sweep_grid(spec: str, base: tuple[dict, ...]) -> tuple[dict, ...]:
             raise ValueError(f"--sweep: the values of {key} must be {kind}s, got {values!r}") from None
         if not vals or any(v <= 0 for v in vals):
             raise ValueError(f"--sweep: {key} needs one or more values > 0, got {values!r}")
+        if key == "gamma" and any(v > 1 for v in vals):
+            raise ValueError(f"--sweep: gamma must be in (0, 1], got {values!r}")
         configs = [{**c, key: v} for c in configs for v in vals]
     return tuple(configs)
 
@@ -177,10 +180,8 @@ def sweep_grid(spec: str, base: tuple[dict, ...]) -> tuple[dict, ...]:
 def _hp_grid(sweep, seeds):
     """HParams stacked over (config, seed), config-major; and the config index of each run."""
     rows = [c for c in sweep for _ in range(seeds)]
-    hp = HParams(lr=jnp.asarray([r["lr"] for r in rows], jnp.float32),
-                 gamma=jnp.asarray([r["gamma"] for r in rows], jnp.float32),
-                 eps_decay_iters=jnp.asarray([r["eps_decay_iters"] for r in rows], jnp.int32),
-                 target_period=jnp.asarray([r["target_period"] for r in rows], jnp.int32))
+    hp = HParams(**{k: jnp.asarray([r[k] for r in rows], jnp.int32 if kind is int else jnp.float32)
+                    for k, kind in SWEEP_KEYS.items()})
     return hp, np.repeat(np.arange(len(sweep)), seeds)
 
 
@@ -297,7 +298,6 @@ class TaskRun:
     def train(self, stop_after: int | None = None):
         """Train (or resume) to the preset's chunk count; `stop_after` ends early after that many chunks in
         all (what an interruption at a chunk boundary leaves behind)."""
-        t0 = time.perf_counter()
         keys = shard.pad(jax.random.split(jax.random.fold_in(self.key, 0), self.n_real), self.n_real, self.mesh)
         keys = shard.put(keys, self.mesh)
         state, history = self.run.resume(lambda: self.init(keys, self.hp))
@@ -306,6 +306,7 @@ class TaskRun:
         bar = tqdm(range(len(history), end), initial=len(history), total=self.p.chunks,
                    desc=f"{self.task} ({self.p.name})", leave=True, file=sys.stderr)
         for c in bar:
+            t_chunk = time.perf_counter()
             state, m = self.chunk(state, self.hp)
             m = jax.device_get(m)
             Run.check_finite(m, c)
@@ -317,12 +318,24 @@ class TaskRun:
                 self.state = state
                 ev = self._eval(self.env, curve_layouts, 2, 0.05, self.p.curve_cap)
                 rec["eval_success"] = np.asarray(ev["success"])[: self.n_real].mean(axis=1).tolist()
+            rec["seconds"] = time.perf_counter() - t_chunk  # kept in the checkpoint: train_s spans resumed calls
             history.append(rec)
             self.run.save(c + 1, state, history)
             bar.set_postfix(train_succ=f"{np.mean(rec['train_success']):.2f}", loss=f"{np.mean(rec['loss']):.3g}")
         bar.close()
-        self.state, self.history, self.train_s = state, history, time.perf_counter() - t0
+        self.state, self.history = state, history
         return self
+
+    @property
+    def train_s(self) -> float:
+        """Seconds of training over every chunk of the history, whichever call ran it (chunks and their
+        learning-curve evaluations; the first chunk of each call includes its compile)."""
+        return float(sum(h.get("seconds", 0.0) for h in self.history))
+
+    @property
+    def timed_chunks(self) -> int:
+        """How many chunks `train_s` covers (checkpoints written before chunk seconds were kept have none)."""
+        return sum("seconds" in h for h in self.history)
 
     def best_config(self) -> int:
         """The sweep config with the best mean success on validation layouts (never the test layouts)."""
@@ -483,7 +496,7 @@ def main(argv=None):
           file=sys.stderr)
 
     meta.update(seeds=preset.seeds, layouts=preset.layouts)
-    table1, table2, sweep_log, curves = earlier_rows(results, meta, tasks)
+    table1, table2, sweep_log, curves = {}, {}, {}, {}  # this call's rows
     trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
@@ -494,6 +507,8 @@ def main(argv=None):
         table1[task]["config"] = tr.p.sweep[best]
         table1[task]["chunks"] = tr.p.chunks
         table1[task]["train_s"] = tr.train_s
+        if tr.timed_chunks < len(tr.history):
+            table1[task]["train_s_chunks"] = tr.timed_chunks  # train_s covers only these chunks
         if preset.ddqn.explore_noop:  # the policy as it trained: greedy, but a random skill after a no-op
             table1[task][NOOP_EVAL] = tr.evaluate(task, best, 0.0, after_noop=True)
         table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command", "explore_noop")}
@@ -510,16 +525,14 @@ def main(argv=None):
                 if preset.ddqn.explore_noop:
                     table2[t][NOOP_EVAL] = tr.evaluate(t, best, 0.0, "target", after_noop=True)
                 table2[t].update(skills="target", run=table1[task]["run"])
-        for t in table2:  # HRL-Target: the target task's own trained policy, once it exists
-            if t in table1:
-                table2[t]["hrl_target"] = table1[t]["eps_0.05"]
+        t1, t2, sweeps, all_curves = merged_rows(results, meta, tasks, table1, table2, sweep_log, curves)
         meta["wall_s"] = time.perf_counter() - t_start
         last = task == tasks[-1]
         # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
-        write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, table1,
-                      table2, sweep_log, curves)
+        write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, t1, t2,
+                      sweeps, all_curves)
     shutil.rmtree(results / "partial", ignore_errors=True)  # the finished tables replace the partial ones
-    return table1, table2
+    return t1, t2
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from experiments import train_maze as T
+from experiments.maze_tables import earlier_rows, merged_rows
 from vfs_jax.run import CorruptCheckpoint
 
 SMOKE = T.PRESETS["smoke"]
@@ -40,13 +41,17 @@ def test_smoke_preset_end_to_end(tmp_path):
 
 def test_resume_equals_an_uninterrupted_run(tmp_path):
     whole = T.TaskRun(SMOKE, TASK, tmp_path / "a", base_seed=0).train()
-    T.TaskRun(SMOKE, TASK, tmp_path / "b", base_seed=0).train(stop_after=1)  # "killed" after one chunk
+    first = T.TaskRun(SMOKE, TASK, tmp_path / "b", base_seed=0).train(stop_after=1)  # "killed" after one chunk
     resumed = T.TaskRun(SMOKE, TASK, tmp_path / "b", base_seed=0)
     assert resumed.run.latest() == 1
     resumed.train()
     for a, b in zip(jax.tree.leaves(whole.state), jax.tree.leaves(resumed.state), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert whole.history == resumed.history
+    untimed = lambda h: [{k: v for k, v in r.items() if k != "seconds"} for r in h]
+    assert untimed(whole.history) == untimed(resumed.history)
+    # the training time spans both calls: the chunk before the interruption is counted from its checkpoint
+    assert resumed.timed_chunks == SMOKE.chunks and resumed.history[0]["seconds"] == first.history[0]["seconds"] > 0
+    assert resumed.train_s == pytest.approx(sum(r["seconds"] for r in resumed.history))
 
 
 def test_other_config_and_corrupt_checkpoint_are_refused(tmp_path):
@@ -96,18 +101,18 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
     write_json(tmp_path / "table2.json", {**meta, "rows": {"MultiRoom-N4-S5": row}})
     now = {**meta, "commit": "bbb", "command": "python -m experiments.train_maze --y"}
-    t1, t2, _, _ = T.earlier_rows(tmp_path, now, ("MultiRoom-N6",))
+    t1, t2, _, _ = earlier_rows(tmp_path, now, ("MultiRoom-N6",))
     assert list(t1) == ["MultiRoom-N2-S4"] and t1["MultiRoom-N2-S4"]["run"]["commit"] == "aaa"
     assert list(t2) == ["MultiRoom-N4-S5"]  # its source is not retrained by this call
-    assert T.earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
-    assert T.earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
-    assert T.earlier_rows(tmp_path, {**now, "action_mask": True}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # ablation
-    assert list(T.earlier_rows(tmp_path, {**now, "action_mask": False}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
+    assert earlier_rows(tmp_path, now, ("KeyCorridorGoal-S6R3",))[1] == {}  # retrained source: Table 2 redone
+    assert earlier_rows(tmp_path, {**now, "seeds": 5}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # another kind
+    assert earlier_rows(tmp_path, {**now, "action_mask": True}, ("MultiRoom-N6",)) == ({}, {}, {}, {})  # ablation
+    assert list(earlier_rows(tmp_path, {**now, "action_mask": False}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
     # the skills folder is one folder however it is spelled
     spelt = {**meta, "critics": "learned", "skills": "runs/skills/cpu"}
     write_json(tmp_path / "table1.json", {**spelt, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
     absolute = {**now, "critics": "learned", "skills": str(pathlib.Path("runs/skills/cpu").resolve())}
-    assert list(T.earlier_rows(tmp_path, absolute, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
+    assert list(earlier_rows(tmp_path, absolute, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
     assert set(other_kind(tmp_path, {**absolute, "skills": "runs/skills/full"})) == {"skills"}
     # the same folder retrained holds other skills: its tables (before the key: no fingerprint) are another kind
     assert set(other_kind(tmp_path, {**absolute, "skills_fingerprint": "f00d"})) == {"skills_fingerprint"}
@@ -124,8 +129,8 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     # a table from before the "seeds" and "critic_gate" keys: its seeds are its rows' episodes / layouts
     legacy = {k: v for k, v in meta.items() if k not in ("seeds", "critic_gate")}
     write_json(tmp_path / "table1.json", {**legacy, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
-    assert list(T.earlier_rows(tmp_path, {**now, "layouts": 20}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
-    assert T.earlier_rows(tmp_path, {**now, "seeds": 5, "layouts": 20}, ("MultiRoom-N6",))[0] == {}
+    assert list(earlier_rows(tmp_path, {**now, "layouts": 20}, ("MultiRoom-N6",))[0]) == ["MultiRoom-N2-S4"]
+    assert earlier_rows(tmp_path, {**now, "seeds": 5, "layouts": 20}, ("MultiRoom-N6",))[0] == {}
     write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row, "MultiRoom-N6": row}})
     md = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {**t1, "MultiRoom-N6": row},
                    T.PAPER, T.PAPER_COL)
@@ -151,6 +156,25 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     mr4, mr10 = line("MultiRoom-N4-S5"), line("MultiRoom-N10-S4")
     assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4
     assert "not measured (an earlier run)" in mr10 and "| 1.00 [0.90, 1.00] |" in mr10  # an old row: all 13 skills
+
+
+def test_rows_another_call_wrote_meanwhile_are_kept_at_each_write(tmp_path):
+    from vfs_jax.run import write_json
+
+    meta = {"preset": "cpu", "critics": "oracle", "policies": "oracle", "critic_gate": False, "skills": None,
+            "seeds": 2, "commit": "aaa", "date": "2026-12-01", "command": "c",
+            "transfer_source": "KeyCorridorGoal-S6R3"}
+    row = lambda s: {"eps_0.05": {"success": s, "ci95": [0.0, 1.0], "spl": s, "mean_skills": 3.0, "n": 40}}
+    mine = {"MultiRoom-N6": row(0.5)}
+    # this call started on an empty folder; another call (same kind) then wrote MR2 and Table 2 from the source
+    write_json(tmp_path / "table1.json", {**meta, "rows": {"MultiRoom-N2-S4": row(1.0), "MultiRoom-N6": row(0.1)}})
+    write_json(tmp_path / "table2.json", {**meta, "rows": {"MultiRoom-N6": row(0.2)}})
+    t1, t2, _, _ = merged_rows(tmp_path, meta, ("MultiRoom-N6",), mine, {}, {}, {})
+    assert set(t1) == {"MultiRoom-N2-S4", "MultiRoom-N6"} and t1["MultiRoom-N6"]["eps_0.05"]["success"] == 0.5
+    assert t2["MultiRoom-N6"]["eps_0.05"]["success"] == 0.2 and t2["MultiRoom-N6"]["hrl_target"]["success"] == 0.5
+    # a call that trained the source keeps its own Table 2
+    t1, t2, _, _ = merged_rows(tmp_path, meta, ("KeyCorridorGoal-S6R3",), {}, {"MultiRoom-N6": row(0.9)}, {}, {})
+    assert t2["MultiRoom-N6"]["eps_0.05"]["success"] == 0.9 and t2["MultiRoom-N6"]["hrl_target"]["success"] == 0.1
 
 
 @pytest.mark.parametrize("bad", ["20", "a:b", "0:100", "20:1000:3"])
@@ -190,7 +214,8 @@ def test_per_task_hparams_apply_to_their_task_only_and_yield_to_a_sweep():
 
 
 @pytest.mark.parametrize("bad, msg", [("tau=1,2", "KEY one of"), ("lr", "KEY one of"),
-                                      ("target_period=1.5", "must be ints"), ("lr=", "one or more values")])
+                                      ("target_period=1.5", "must be ints"), ("lr=", "one or more values"),
+                                      ("gamma=0.9,1.5", r"gamma must be in \(0, 1\]")])
 def test_a_bad_sweep_is_refused_before_any_work(bad, msg):
     with pytest.raises(SystemExit, match=msg):
         T.main(["--preset", "smoke", "--sweep", bad])
