@@ -137,7 +137,10 @@ PRESETS = {
                               learning_starts=5000, updates_per_iter=2, env_shards=8,  # envs on up to 8 GPUs
                               explore_noop=True),
                    chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
-                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze"),
+                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
+                   # the cpu sweeps' target period on the KeyCorridors (gamma stays swept): at period 500 the full
+                   # preset's KC7 read 0.38, greedy 0.01, on one H100 (docs/BENCHMARKS.md, session 25)
+                   task_hp=_TASK_HP),
 }
 
 

@@ -18,6 +18,7 @@ TASK = SMOKE.tasks[0]
 row_n = lambda p: p.layouts * p.seeds  # test episodes of a row
 
 
+@pytest.mark.slow  # CI runs the same end to end over the learned skills (test_train_skills.py)
 def test_smoke_preset_end_to_end(tmp_path):
     table1, table2 = T.main(["--preset", "smoke", "--critics", "oracle", "--policies", "oracle",
                              "--out", str(tmp_path)])
@@ -78,6 +79,10 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     for t, gamma, period in (("KeyCorridor-S3R3", 0.9, 100), ("KeyCorridor-S6R3", 0.95, 500),
                              ("KeyCorridorGoal-S6R3", 0.95, 100), ("MultiRoom-N10-S4", 0.95, 500)):
         assert [(c["gamma"], c["target_period"]) for c in cpu.for_task(t).sweep] == [(gamma, period)], t
+    full = PRESETS["full"]  # the same periods; its gamma stays swept
+    for t, period in (("KeyCorridor-S3R3", 100), ("KeyCorridorGoal-S6R3", 100), ("MultiRoom-N6", 500)):
+        assert [(c["lr"], c["gamma"], c["target_period"]) for c in full.for_task(t).sweep] == [
+            (c["lr"], c["gamma"], period) for c in full.sweep], t
     for mr in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"):
         long = cpu.for_task(mr)
         assert long.chunks == 40 and all(c["eps_decay_iters"] == 4000 for c in long.sweep)

@@ -106,9 +106,22 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     res = tmp_path / "results" / "learned"
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["critics"] == t1["policies"] == "learned" and t1["skills"] == str(smoke_out)
-    row = t1["rows"][TM.PRESETS["smoke"].tasks[0]]["eps_0.05"]
-    assert 0.0 <= row["success"] <= 1.0 and row["n"] > 0
-    assert "learned critics, learned policies" in (res / "table1.md").read_text()
+    smoke, task = TM.PRESETS["smoke"], TM.PRESETS["smoke"].tasks[0]
+    # `train_maze --preset smoke` end to end (the default VFS; the oracle one is `make test-slow`'s)
+    assert t1["preset"] == "smoke" and t1["reduced"] and t1["explore_noop"] is True
+    from experiments.maze_tables import NOOP_EVAL
+
+    assert t1["rows"][task][NOOP_EVAL]["n"] == smoke.layouts * smoke.seeds  # also evaluated the way it trained
+    assert t1["rows"][task]["train_s"] > 0 and "train_s_chunks" not in t1["rows"][task]  # every chunk timed
+    row = t1["rows"][task]["eps_0.05"]
+    assert row["n"] == smoke.layouts * smoke.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
+    zs = json.loads((res / "table2.json").read_text())["rows"]["MultiRoom-N2-S4"]
+    assert zs["skills"] == "target" and {"eps_0.05", "eps_0.0"} <= set(zs["all_skills"]) and zs["eps_0.05"]["n"] > 0
+    assert "ours, all 13 skills" in (res / "table2.md").read_text()
+    assert not (res / "partial").exists()  # finished tables leave no partial copy behind
+    md = (res / "table1.md").read_text()
+    assert "learned critics, learned policies" in md and "paper VFS" in md and "REDUCED" in md and task in md
+    assert (res / f"curve_{task}.png").stat().st_size > 1000
     cfg = json.loads((tmp_path / "learned" / TM.PRESETS["smoke"].tasks[0] / "config.json").read_text())
     assert cfg["critics"] == "learned" and len(cfg["skills"]) == 12  # the skills' fingerprint
     assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere
