@@ -154,10 +154,16 @@ def table2_md(meta, rows, transfer, paper) -> str:
     head, sep, cell = _noop_columns(rows)
     if not rows:
         return "".join(out + ["Not run in this invocation (the source task was not trained).\n"])
+    allowed = sorted({", ".join(r["allowed"]) for r in rows.values() if "allowed" in r})
+    older = [t for t, r in rows.items() if "allowed" not in r]
+    which = "; ".join(allowed) or "GoTo(door), GoTo(goal), OpenDoor, UnlockDoor"
+    if older and allowed:
+        which += f" ({', '.join(older)}: an earlier row, with UnlockDoor as well)"
     out.append(f"Trained on {transfer[0]}, evaluated with no updates on the targets. As in the paper (§5.2: \"we "
-               "ignore any invalid actions\"), the policy picks only among the target's own skills "
-               "(`vfs_jax.skills.available`: those whose object the target's generator places; for MultiRoom "
-               "GoTo(door), GoTo(goal), OpenDoor, UnlockDoor); the last columns let it pick any of the 13.\n\n"
+               "ignore any invalid actions\"; App. A.1: the key and unlocking skills are not valid in MultiRoom), the "
+               "policy picks only among the target's own skills (`vfs_jax.skills.available`: those whose object "
+               f"the target's generator places, UnlockDoor only with a key; here {which}); the last columns let it "
+               "pick any of the 13.\n\n"
                f"| target | paper {paper_row(meta)} | paper HRL-Target | ours zero-shot (eps 0.05) | ours (eps 0) "
                f"| SPL | ours, all 13 skills (eps 0.05) | (eps 0) | ours HRL-Target |{head}\n"
                f"|---|---|---|---|---|---|---|---|---|{sep}\n")

@@ -527,7 +527,9 @@ def main(argv=None):
                 table2[t]["all_skills"] = {f"eps_{eps}": tr.evaluate(t, best, eps) for eps in (0.05, 0.0)}
                 if preset.ddqn.explore_noop:
                     table2[t][NOOP_EVAL] = tr.evaluate(t, best, 0.0, "target", after_noop=True)
-                table2[t].update(skills="target", run=table1[task]["run"])
+                lib = tr.trainer.library
+                names = [sk.name for sk, ok in zip(lib, available(lib, M.make(t).objects), strict=True) if ok]
+                table2[t].update(skills="target", allowed=names, run=table1[task]["run"])
         t1, t2, sweeps, all_curves = merged_rows(results, meta, tasks, table1, table2, sweep_log, curves)
         meta["wall_s"] = time.perf_counter() - t_start
         last = task == tasks[-1]

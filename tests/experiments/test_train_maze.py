@@ -154,9 +154,11 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     assert next(x for x in both.splitlines() if x.startswith("| MultiRoom-N2-S4 ")).endswith("|  |")  # an old row
     from experiments.maze_tables import table2_md
 
-    new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()}}
+    new = {**row, "skills": "target", "all_skills": {k: {**v, "success": 0.25} for k, v in row.items()},
+           "allowed": ["GoTo(door)", "GoTo(goal)", "OpenDoor"]}
     md2 = table2_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True},
                     {"MultiRoom-N4-S5": new, "MultiRoom-N10-S4": row}, ("KeyCorridorGoal-S6R3",), T.PAPER)
+    assert "here GoTo(door), GoTo(goal), OpenDoor (MultiRoom-N10-S4: an earlier row, with UnlockDoor as well)" in md2
     line = lambda t: next(x for x in md2.splitlines() if x.startswith(f"| {t} "))
     mr4, mr10 = line("MultiRoom-N4-S5"), line("MultiRoom-N10-S4")
     assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4

@@ -117,6 +117,7 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     assert row["n"] == smoke.layouts * smoke.seeds and 0.0 <= row["success"] <= 1.0 and 0.0 <= row["spl"] <= 1.0
     zs = json.loads((res / "table2.json").read_text())["rows"]["MultiRoom-N2-S4"]
     assert zs["skills"] == "target" and {"eps_0.05", "eps_0.0"} <= set(zs["all_skills"]) and zs["eps_0.05"]["n"] > 0
+    assert zs["allowed"] == ["GoTo(door)", "GoTo(goal)", "OpenDoor"]  # the target's skills, recorded with the row
     assert "ours, all 13 skills" in (res / "table2.md").read_text()
     assert not (res / "partial").exists()  # finished tables leave no partial copy behind
     md = (res / "table1.md").read_text()

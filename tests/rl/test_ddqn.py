@@ -204,8 +204,9 @@ def test_eps_greedy_picks_only_allowed_skills_and_all_allowed_draws_what_no_mask
     lib = default_library()
     allowed = np.asarray(available(lib, M.make("MultiRoom-N4-S5").objects))
     names = [s.name for s, ok in zip(lib, allowed, strict=True) if ok]
-    assert names == ["GoTo(door)", "GoTo(goal)", "OpenDoor", "UnlockDoor"]
+    assert names == ["GoTo(door)", "GoTo(goal)", "OpenDoor"]  # no key in MultiRoom: UnlockDoor never runs (A.1)
     assert sum(available(lib, (C.DOOR, C.KEY, C.BALL))) == 9  # KeyCorridor: no box, no goal
+    assert available(lib, (C.DOOR, C.KEY, C.BALL))[-1]  # UnlockDoor where a key is placed
     k1, k2 = jax.random.split(jax.random.PRNGKey(0))
     q = jax.random.normal(jax.random.PRNGKey(1), (512, len(lib)))
     q = q.at[:, 2].set(10.0)  # GoTo(box), not a MultiRoom skill, is the greedy choice

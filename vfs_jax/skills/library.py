@@ -70,8 +70,10 @@ def index(library: tuple[Skill, ...], name: str) -> int:
 
 
 def available(library: tuple[Skill, ...], objects) -> tuple[bool, ...]:
-    """Which skills a task offers: those whose object its generator can place (`Env.objects`). The
-    paper's zero-shot protocol (§5.2) ignores the others ("the skills available in MultiRoom are a
-    subset of those in KeyCorridor, we ignore any invalid actions")."""
+    """Which skills a task offers: those whose object its generator can place (`Env.objects`), and
+    UnlockDoor only where a key can be placed (it needs the door's key in hand). The paper's zero-shot
+    protocol (§5.2) ignores the others ("the skills available in MultiRoom are a subset of those in
+    KeyCorridor, we ignore any invalid actions"; App. A.1: "the skills corresponding to the key and
+    unlocking are not valid in MultiRoom")."""
     objects = set(int(o) for o in objects)
-    return tuple(int(s.obj) in objects for s in library)
+    return tuple(int(s.obj) in objects and (s.kind != "unlock" or C.KEY in objects) for s in library)
