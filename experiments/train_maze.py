@@ -180,6 +180,11 @@ def sweep_grid(spec: str, base: tuple[dict, ...]) -> tuple[dict, ...]:
     return tuple(configs)
 
 
+def choose_config(success, spl) -> int:
+    """The index of the best validation success, the higher SPL among equal successes, then the first."""
+    return max(range(len(success)), key=lambda i: (success[i], spl[i], -i))
+
+
 def _hp_grid(sweep, seeds):
     """HParams stacked over (config, seed), config-major; and the config index of each run."""
     rows = [c for c in sweep for _ in range(seeds)]
@@ -341,14 +346,18 @@ class TaskRun:
         return sum("seconds" in h for h in self.history)
 
     def best_config(self) -> int:
-        """The sweep config with the best mean success on validation layouts (never the test layouts)."""
+        """The sweep config with the best mean success on validation layouts (never the test layouts), ties
+        broken by SPL there."""
         if len(self.p.sweep) == 1:
             return 0
         val = _layouts(self.env, jax.random.fold_in(self.key, 3), self.p.layouts)
         ev = self._eval(self.env, val, 4, 0.05)
-        per_run = np.asarray(ev["success"]).mean(axis=1)  # padding runs have config -1: never chosen
-        self.sweep_scores = [float(per_run[self.cfg_of_run == i].mean()) for i in range(len(self.p.sweep))]
-        return int(np.argmax(self.sweep_scores))
+        opt = np.asarray(_optimal(self.task)(val))
+        rows = [E.summarize(ev["success"][r], ev["steps"][r], ev["skills"][r], np.broadcast_to(
+            opt, ev["success"][r].shape)) for r in (self.cfg_of_run == i for i in range(len(self.p.sweep)))]
+        self.sweep_scores = [r["success"] for r in rows]  # padding runs have config -1: never scored
+        self.sweep_spl = [r["spl"] for r in rows]
+        return choose_config(self.sweep_scores, self.sweep_spl)
 
     def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all", after_noop: bool = False) -> dict:
         """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates); `skills`, `after_noop`
@@ -516,7 +525,7 @@ def main(argv=None):
             table1[task][NOOP_EVAL] = tr.evaluate(task, best, 0.0, after_noop=True)
         table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command", "explore_noop")}
         sweep_log[task] = {"configs": list(tr.p.sweep), "validation_success": getattr(tr, "sweep_scores", None),
-                           "chosen": best}
+                           "validation_spl": getattr(tr, "sweep_spl", None), "chosen": best}
         curves[task] = tr.history
         print(f"{task}: success {table1[task]['eps_0.05']['success']:.2f} (eps 0.05), "
               f"{table1[task]['eps_0.0']['success']:.2f} (eps 0), SPL {table1[task]['eps_0.05']['spl']:.2f}",

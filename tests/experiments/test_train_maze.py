@@ -207,6 +207,11 @@ def test_a_sweep_grid_is_the_product_of_its_values_over_the_preset_config():
     assert [c["eps_decay_iters"] for c in swept.for_task("KeyCorridor-S3R3").sweep] == [3000, 9000]
 
 
+def test_the_chosen_config_has_the_best_validation_success_then_spl():
+    assert T.choose_config([0.5, 1.0, 0.9], [0.9, 0.1, 0.9]) == 1
+    assert T.choose_config([1.0, 1.0, 1.0, 0.2], [0.55, 0.61, 0.61, 0.9]) == 1  # a tie: SPL, then the first
+
+
 def test_per_task_hparams_apply_to_their_task_only_and_yield_to_a_sweep():
     cpu = T.PRESETS["cpu"]
     p = dataclasses.replace(cpu, task_hp=(("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),))

@@ -101,7 +101,7 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     from experiments import train_maze as TM
 
     args = ["--preset", "smoke", "--critics", "learned", "--policies", "learned", "--skills", str(smoke_out),
-            "--out", str(tmp_path)]
+            "--sweep", "gamma=0.9,0.95", "--out", str(tmp_path)]  # two configs: the validation choice runs too
     table1, _ = TM.main(args)
     res = tmp_path / "results" / "learned"
     t1 = json.loads((res / "table1.json").read_text())
@@ -123,6 +123,10 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     md = (res / "table1.md").read_text()
     assert "learned critics, learned policies" in md and "paper VFS" in md and "REDUCED" in md and task in md
     assert (res / f"curve_{task}.png").stat().st_size > 1000
+    sw = json.loads((res / "sweep.json").read_text())["sweeps"][task]
+    assert [c["gamma"] for c in sw["configs"]] == [0.9, 0.95] and len(sw["validation_spl"]) == 2
+    assert sw["chosen"] == TM.choose_config(sw["validation_success"], sw["validation_spl"])
+    assert t1["rows"][task]["config"] == sw["configs"][sw["chosen"]]
     cfg = json.loads((tmp_path / "learned" / TM.PRESETS["smoke"].tasks[0] / "config.json").read_text())
     assert cfg["critics"] == "learned" and len(cfg["skills"]) == 12  # the skills' fingerprint
     assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere
