@@ -14,7 +14,8 @@
 #   full --repr raw on MultiRoom-N4-S5 over the oracle skill policies (no time to train skills in the same call; the
 #   online baseline: an encoder update per DDQN update); the logs' progress
 #   bars give the per-chunk times where a step runs out of time
-# Files go under $OUT (default ./gpu_out). Each step has its own time limit, so a call returns what finished.
+# Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
+# own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
 case $part in manip|maze|learn|skills|headline|baselines) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines" >&2; exit 2 ;; esac
@@ -68,3 +69,7 @@ case $part in
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
       --results "$out/maze_raw_full" ;;
 esac
+# The device tool returns at most 8 files from $OUT (session 25 lost a table that way): everything but the log
+# travels back packed in one archive, results.tgz.
+(cd "$out" && files=$(ls -A | grep -v -x -e "$(basename "$log")" -e results.tgz) && [ -n "$files" ] \
+  && tar czf results.tgz $files && rm -rf $files)
