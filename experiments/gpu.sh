@@ -14,11 +14,14 @@
 #   full --repr raw on MultiRoom-N4-S5 over the oracle skill policies (no time to train skills in the same call; the
 #   online baseline: an encoder update per DDQN update); the logs' progress
 #   bars give the per-chunk times where a step runs out of time
+# PART mazefull (issue 13): train_maze --preset full over learned skills carried to the device (carry
+#   ["runs/skills/cpu", ".whl"]; SKILLS=<folder>, TASKS=<comma list>, default the two KC7/KC3 rows; one task is
+#   ~2.5 min of training plus its evaluations on one H100, session 25)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -64,6 +67,9 @@ case $part in
     else
       echo "no trained skills: train_maze and bench_ddqn with learned skills not run" | tee -a "$log"
     fi ;;
+  mazefull)
+    step "${MAZE_S:-540}" experiments.train_maze --preset full --skills "${SKILLS:-runs/skills/cpu}" \
+      --tasks "${TASKS:-KeyCorridorGoal-S6R3,KeyCorridor-S3R3}" --out /tmp/maze_full --results "$out/maze_full" ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
