@@ -115,8 +115,11 @@ _ONE = tuple(c for c in SWEEP_CPU if c["gamma"] == 0.95)
 # (results/maze/s24_g95), against 0.86 at 0.95 / 500 (results/maze/learned).
 _TASK_HP = (("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),
             ("KeyCorridorGoal-S6R3", (("target_period", 100),)))
+# The 16x16 ball task KeyCorridor-S6R3 trains 60 chunks with epsilon still over 4,000 iterations: 5 seeds read 0.86
+# after 40 (results/maze/learned) and 0.95 after 60 (results/maze/s25_kc6_60, session 25).
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
-    (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"))
+    (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S6R3")) + (
+    ("KeyCorridor-S6R3", 60, 4000),)
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {

@@ -83,7 +83,9 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     for t, period in (("KeyCorridor-S3R3", 100), ("KeyCorridorGoal-S6R3", 100), ("MultiRoom-N6", 500)):
         assert [(c["lr"], c["gamma"], c["target_period"]) for c in full.for_task(t).sweep] == [
             (c["lr"], c["gamma"], period) for c in full.sweep], t
-    for mr in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridor-S6R3", "KeyCorridorGoal-S6R3"):
+    ball = cpu.for_task("KeyCorridor-S6R3")  # 60 chunks, epsilon over 4,000 iterations (session 25)
+    assert ball.chunks == 60 and all(c["eps_decay_iters"] == 4000 for c in ball.sweep)
+    for mr in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S6R3"):
         long = cpu.for_task(mr)
         assert long.chunks == 40 and all(c["eps_decay_iters"] == 4000 for c in long.sweep)
     assert cpu.for_task("MultiRoom-N4-S5") is cpu and cpu.chunks == 20
