@@ -1,7 +1,7 @@
-"""Where `train_skills`' GoTo phase spends its time before the first chunk: the start-pool fill, init, the
-chunk's trace and compile, then three timed chunks (the fill as `starts.filled` runs it, its walker step
-compiled apart) (docs/BENCHMARKS.md, session 25: the fill and the compile
-are ~90% of the full preset's GoTo phase on one H100).
+"""Where `train_skills`' GoTo phase spends its time before the first chunk: the start-pool fill (as
+`starts.filled` runs it, its walker step compiled apart), init, the chunk's trace and compile, then three timed
+chunks (docs/BENCHMARKS.md, session 25: the fill and the compile are ~90% of the full preset's GoTo phase on one
+H100).
 
     python -m experiments.probe_skills_phases [--preset smoke|cpu|full]
 """

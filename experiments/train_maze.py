@@ -355,10 +355,8 @@ class TaskRun:
             return 0
         val = _layouts(self.env, jax.random.fold_in(self.key, 3), self.p.layouts)
         ev = self._eval(self.env, val, 4, 0.05)
-        opt = np.asarray(_optimal(self.task)(val))
-        rows = [E.summarize(ev["success"][r], ev["steps"][r], ev["skills"][r], np.broadcast_to(
-            opt, ev["success"][r].shape)) for r in (self.cfg_of_run == i for i in range(len(self.p.sweep)))]
-        self.sweep_scores = [r["success"] for r in rows]  # padding runs have config -1: never scored
+        rows = [self._summary(ev, self.task, val, i) for i in range(len(self.p.sweep))]
+        self.sweep_scores = [r["success"] for r in rows]
         self.sweep_spl = [r["spl"] for r in rows]
         return choose_config(self.sweep_scores, self.sweep_spl)
 
@@ -368,7 +366,12 @@ class TaskRun:
         env = M.make(on)
         layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
         # every run (one compiled shape); the chosen config's seeds are scored
-        ev = self._eval(env, layouts, 5, eps, skills=skills, after_noop=after_noop)
+        return self._summary(self._eval(env, layouts, 5, eps, skills=skills, after_noop=after_noop), on, layouts,
+                             cfg_index)
+
+    def _summary(self, ev, on: str, layouts, cfg_index: int) -> dict:
+        """`E.summarize` of config `cfg_index`'s seeds in an `_eval` output on `layouts` of task `on` (padding runs,
+        config -1, are never scored)."""
         runs = self.cfg_of_run == cfg_index
         opt = np.broadcast_to(np.asarray(_optimal(on)(layouts)), ev["success"][runs].shape)
         return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
