@@ -133,8 +133,21 @@ def table1_md(meta, rows, paper, cols) -> str:
                    f"{'' if ceil is None else f'{ceil:.2f}'} | {e['n']} |{cell(r)}\n")
     out.append("\nKeyCorridor-* ends on picking up the ball (MiniGrid's task), KeyCorridorGoal-* on reaching the goal "
                "square that replaces it; the paper's KC columns are shown beside both.\n")
+    out.append(_stopped(rows))
     out.append(_earlier(meta, rows))
     return "".join(out)
+
+
+def _stopped(rows) -> str:
+    """A line naming the rows whose training the stop rule ended before the preset's last chunk."""
+    early = [(t, r) for t, r in rows.items() if r.get("chunks_trained", r.get("chunks", 0)) < r.get("chunks", 0)]
+    if not early:
+        return ""
+    rule = early[0][1].get("stop") or {}
+    return ("\nStopped early by the preset's rule (`vfs_jax.rl.plateau`: every seed at >= "
+            f"{rule.get('success')} on the learning-curve layouts at {rule.get('patience')} evaluations in a row after "
+            "epsilon's decay): " + "; ".join(f"{t} after {r['chunks_trained']} of {r['chunks']} chunks"
+                                            for t, r in early) + ".\n")
 
 
 T2_NAMES = {"Raw Observations": "Raw"}  # Table 2's name of a Table 1 row where they differ

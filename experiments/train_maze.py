@@ -36,6 +36,7 @@ from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
 from vfs_jax.rl.ddqn import DDQNConfig, HParams, Trainer
+from vfs_jax.rl.plateau import Plateau
 from vfs_jax.run import Run
 from vfs_jax.skills import OraclePolicy, available, default_library
 
@@ -65,6 +66,7 @@ class Preset:
     results: str  # where the tables go
     schedule: tuple[tuple[str, int, int], ...] = ()  # (task, chunks, eps_decay_iters) overrides per task
     task_hp: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()  # (task, ((HParams key, value), ...))
+    stop: Plateau | None = None  # end a task's training early on a learning-curve plateau (None: all chunks)
 
     def for_task(self, task: str) -> "Preset":
         """This preset with the task's own training length, exploration schedule and HParams values, where it has
@@ -120,6 +122,9 @@ _TASK_HP = (("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
     (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S6R3")) + (
     ("KeyCorridor-S6R3", 60, 4000),)
+# Every seed at >= 0.95 on the learning-curve layouts at three evaluations in a row once epsilon has decayed: the
+# s24 curves would have stopped MultiRoom-N2-S4 at chunk 10 of 20, N4-S5 at 12 of 20, N6 at 26 of 40 (session 26).
+_STOP = Plateau(0.95, 3)
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {
@@ -134,7 +139,7 @@ PRESETS = {
                              updates_per_iter=4, explore_noop=True),
                   chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_ONE,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
-                  schedule=_LONG, task_hp=_TASK_HP),
+                  schedule=_LONG, task_hp=_TASK_HP, stop=_STOP),
     "full": Preset("full", TABLE1, 5,
                    DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
                               learning_starts=5000, updates_per_iter=2, env_shards=8,  # envs on up to 8 GPUs
@@ -143,7 +148,7 @@ PRESETS = {
                    transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
                    # the cpu sweeps' target period on the KeyCorridors (gamma stays swept): at period 500 the full
                    # preset's KC7 read 0.38, greedy 0.01, on one H100 (docs/BENCHMARKS.md, session 25)
-                   task_hp=_TASK_HP),
+                   task_hp=_TASK_HP, stop=_STOP),
 }
 
 
@@ -317,6 +322,8 @@ class TaskRun:
         bar = tqdm(range(len(history), end), initial=len(history), total=self.p.chunks,
                    desc=f"{self.task} ({self.p.name})", leave=True, file=sys.stderr)
         for c in bar:
+            if self.plateaued(history):
+                break
             t_chunk = time.perf_counter()
             state, m = self.chunk(state, self.hp)
             m = jax.device_get(m)
@@ -335,7 +342,20 @@ class TaskRun:
             bar.set_postfix(train_succ=f"{np.mean(rec['train_success']):.2f}", loss=f"{np.mean(rec['loss']):.3g}")
         bar.close()
         self.state, self.history = state, history
+        if self.plateaued(history) and len(history) < self.p.chunks:
+            print(f"{self.task}: stopped at chunk {len(history)} of {self.p.chunks} (every run >= "
+                  f"{self.p.stop.success} on the curve layouts at {self.p.stop.patience} evaluations after epsilon's "
+                  "decay)", file=sys.stderr)
         return self
+
+    def plateaued(self, history) -> bool:
+        """The preset's stop rule holds on `history` (`Plateau`; evaluations count from the chunk at which every
+        config's epsilon has decayed)."""
+        if self.p.stop is None:
+            return False
+        decay = max(int(c["eps_decay_iters"]) for c in self.p.sweep)
+        first = -(-decay // self.p.ddqn.iters_per_chunk)
+        return self.p.stop.reached(history, first)
 
     @property
     def train_s(self) -> float:
@@ -426,6 +446,10 @@ def main(argv=None):
     ap.add_argument("--explore-noop", action=argparse.BooleanOptionalAction, default=None,
                     help="an env's skill after a one-step no-op is random, not greedy (DDQNConfig.explore_noop; "
                          "vfs_jax/rl/explore.py); default: the preset's")
+    ap.add_argument("--stop", default=None, metavar="SUCCESS:PATIENCE|off",
+                    help="end a task's training once every run reads >= SUCCESS on the learning-curve layouts at "
+                         "PATIENCE evaluations in a row after epsilon's decay (vfs_jax/rl/plateau.py); off: train "
+                         "every chunk; default: the preset's (cpu, full 0.95:3; smoke off)")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
                          "(default: all)")
@@ -462,6 +486,11 @@ def main(argv=None):
             raise SystemExit(f"--schedule must be CHUNKS:EPS_DECAY, two ints >= 1, got {a.schedule!r}")
         chunks, decay = (int(v) for v in parts)
         preset = dataclasses.replace(preset, schedule=tuple((t, chunks, decay) for t in tasks))
+    if a.stop is not None:
+        try:
+            preset = dataclasses.replace(preset, stop=Plateau.parse(a.stop))
+        except ValueError as e:
+            raise SystemExit(str(e)) from None
     if a.critic_gate:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, critic_gate=True))
     if a.explore_noop is not None:
@@ -524,6 +553,8 @@ def main(argv=None):
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}
         table1[task]["config"] = tr.p.sweep[best]
         table1[task]["chunks"] = tr.p.chunks
+        table1[task]["chunks_trained"] = len(tr.history)  # fewer where the preset's stop rule ended it early
+        table1[task]["stop"] = dataclasses.asdict(tr.p.stop) if tr.p.stop else None
         table1[task]["train_s"] = tr.train_s
         if tr.timed_chunks < len(tr.history):
             table1[task]["train_s_chunks"] = tr.timed_chunks  # train_s covers only these chunks

@@ -55,6 +55,19 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
     assert resumed.train_s == pytest.approx(sum(r["seconds"] for r in resumed.history))
 
 
+def test_the_stop_rule_ends_training_early_and_a_stopped_run_stays_stopped(tmp_path):
+    """With a bar every run meets (0.0) and patience 1, training ends after the first chunk whose evaluation
+    counts (smoke: epsilon decays within chunk 1); a new call on the same folder trains nothing more."""
+    from vfs_jax.rl.plateau import Plateau
+
+    p = dataclasses.replace(SMOKE, stop=Plateau(0.0, 1))
+    run = T.TaskRun(p, TASK, tmp_path, base_seed=0).train()
+    assert len(run.history) == 1 < p.chunks and run.plateaued(run.history)
+    again = T.TaskRun(p, TASK, tmp_path, base_seed=0).train()
+    assert len(again.history) == 1 and again.run.latest() == 1
+    assert not T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).plateaued(run.history)  # smoke: no rule
+
+
 def test_other_config_and_corrupt_checkpoint_are_refused(tmp_path):
     T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).train(stop_after=1)
     with pytest.raises(ValueError, match="different config"):
