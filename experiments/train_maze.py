@@ -122,8 +122,9 @@ _TASK_HP = (("KeyCorridor-S3R3", (("gamma", 0.9), ("target_period", 100))),
 _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3")) + tuple(
     (t, 40, 4000) for t in ("MultiRoom-N6", "MultiRoom-N10-S4", "KeyCorridorGoal-S6R3")) + (
     ("KeyCorridor-S6R3", 60, 4000),)
-# Every seed at >= 0.95 on the learning-curve layouts at three evaluations in a row once epsilon has decayed: the
-# s24 curves would have stopped MultiRoom-N2-S4 at chunk 10 of 20, N4-S5 at 12 of 20, N6 at 26 of 40 (session 26).
+# Every seed at >= 0.95 on the learning-curve layouts at three evaluations in a row once epsilon has decayed: it
+# stopped MultiRoom-N2-S4 at chunk 10 of 20, N4-S5 at 12 of 20, N6 at 26 of 40, KC7 at 34 of 40 with the rows
+# unchanged (results/maze/s26, session 26).
 _STOP = Plateau(0.95, 3)
 _SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))

@@ -1,10 +1,10 @@
 """When to end a task's training early: its learning curve has reached a plateau.
 
 Why: on the easier maze tasks every seed reaches its ceiling long before the preset's last chunk (MultiRoom-N2-S4
-at chunk 4 of 20, MultiRoom-N6 at 22 of 40 in results/maze/s24), and the chunks after it are most of the `cpu`
-preset's time. The rule reads only the learning-curve evaluations (their own layouts, never the test or
-validation ones) and counts only those taken once epsilon has reached its final value, so a run that succeeds
-only while exploring heavily is not stopped.
+at chunk 4 of 20, MultiRoom-N6 at 22 of 40 in results/maze/s24), and the chunks after it are a large part of the
+`cpu` preset's time (the rule saved about 27 minutes over seven tasks in session 26, results/maze/s26). The rule
+reads only the learning-curve evaluations (their own layouts, never the test or validation ones) and counts only
+those taken once epsilon has reached its final value, so a run that succeeds only while exploring is not stopped.
 """
 
 from dataclasses import dataclass
@@ -38,9 +38,9 @@ class Plateau:
             return None
         parts = text.split(":")
         try:
-            success, patience = float(parts[0]), int(parts[1])
-            if len(parts) != 2:
-                raise ValueError
-        except (ValueError, IndexError):
-            raise ValueError(f"--stop must be SUCCESS:PATIENCE (e.g. 0.95:3) or off, got {text!r}") from None
+            success, patience = (float(parts[0]), int(parts[1])) if len(parts) == 2 else (None, None)
+        except ValueError:
+            success = None
+        if success is None:
+            raise ValueError(f"--stop must be SUCCESS:PATIENCE (e.g. 0.95:3) or off, got {text!r}")
         return Plateau(success, patience)
