@@ -193,8 +193,23 @@ def table2_md(meta, rows, transfer, paper) -> str:
                 else "not measured (an earlier run) | | ")
         out.append(f"| {t} | {pv} | {ph} | {mine} | {_fmt(every['eps_0.05'])} | {_fmt(every['eps_0.0'])} | {tgt} |"
                    f"{cell(r)}\n")
+    out.append(_per_seed(rows))
     out.append(_earlier(meta, rows))
     return "".join(out)
+
+
+def _per_seed(rows) -> str:
+    """Each seed's zero-shot success and the skill each failed episode ended on (rows since session 27)."""
+    lines = []
+    for t, r in rows.items():
+        ours, _ = zero_shot(r)
+        for eps in ("0.05", "0.0"):
+            cell = (ours or {}).get(f"eps_{eps}", {})
+            if "per_seed" in cell:
+                ends = ", ".join(f"{k} {v}" for k, v in sorted(cell.get("failed_last_skill", {}).items())) or "none"
+                lines.append(f"- {t}, eps {eps}: per seed {' / '.join(f'{x:.2f}' for x in cell['per_seed'])}; "
+                             f"failed episodes ended on: {ends}\n")
+    return ("\nPer seed (the target's skills):\n" + "".join(lines) + "\n") if lines else ""
 
 
 def learning_curves(results: pathlib.Path, curves: dict, preset) -> None:

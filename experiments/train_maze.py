@@ -395,7 +395,9 @@ class TaskRun:
         config -1, are never scored)."""
         runs = self.cfg_of_run == cfg_index
         opt = np.broadcast_to(np.asarray(_optimal(on)(layouts)), ev["success"][runs].shape)
-        return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt)
+        last = ev["last_skill"][runs] if "last_skill" in ev else None
+        return E.summarize(ev["success"][runs], ev["steps"][runs], ev["skills"][runs], opt, last,
+                           [sk.name for sk in self.trainer.library])
 
 
 def skill_defaults(rep: R.Repr, critics: str | None, critic_gate: bool | None) -> tuple[str, bool]:

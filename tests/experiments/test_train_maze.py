@@ -178,6 +178,11 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     mr4, mr10 = line("MultiRoom-N4-S5"), line("MultiRoom-N10-S4")
     assert "| 1.00 [0.90, 1.00] |" in mr4 and "| 0.25 [0.90, 1.00] |" in mr4
     assert "not measured (an earlier run)" in mr10 and "| 1.00 [0.90, 1.00] |" in mr10  # an old row: all 13 skills
+    assert "Per seed" not in md2  # rows without seeds' numbers: no line
+    seeded = {**new, "eps_0.0": {**new["eps_0.0"], "per_seed": [1.0, 0.0], "failed_last_skill": {"OpenDoor": 20}}}
+    md3 = table2_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True}, {"MultiRoom-N4-S5": seeded},
+                    ("KeyCorridorGoal-S6R3",), T.PAPER)
+    assert "- MultiRoom-N4-S5, eps 0.0: per seed 1.00 / 0.00; failed episodes ended on: OpenDoor 20" in md3
 
 
 def test_rows_another_call_wrote_meanwhile_are_kept_at_each_write(tmp_path):
