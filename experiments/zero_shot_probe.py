@@ -52,14 +52,16 @@ def per_seed(tr: T.TaskRun, target: str, mask: bool, eps: float, best: int) -> l
     return [round(float(x), 3) for x in ok[tr.cfg_of_run[: tr.n_real] == best].mean(axis=1)]
 
 
-def first_noops(tr: T.TaskRun, target: str, best: int, decisions: int = 60) -> dict:
-    """Greedy episodes (no mask) on the target: for the ones that fail, the skill of their first no-op, the mean Z
-    there (the coordinates above 0.005) and the mean Q of the target's skills."""
+def first_noops(tr: T.TaskRun, target: str, best: int, mask: bool = False, decisions: int = 60) -> dict:
+    """Greedy episodes on the target (`mask`: over the skills above their thresholds only): for the ones that fail,
+    the skill of their first no-op, the mean Z there (the coordinates above 0.005) and the mean Q of the target's
+    skills."""
     env = M.make(target)
     layouts = T._layouts(env, jax.random.PRNGKey(20_000 + T.TABLE1.index(target)), tr.p.layouts)
     trn = dataclasses.replace(tr.trainer, env=env)
     names = [s.name for s in trn.library]
     allowed = np.asarray(available(trn.library, env.objects))
+    lo = np.asarray(trn.gate_lo if trn.gate_lo is not None else np.zeros(len(names)))
     act, execute = jax.jit(trn.act), jax.jit(trn.execute_batch)
     n = tr.p.layouts
     skills, zs, qs = Counter(), [], []
@@ -69,7 +71,8 @@ def first_noops(tr: T.TaskRun, target: str, best: int, decisions: int = 60) -> d
         first = [None] * n
         for _ in range(decisions):
             q, z = act(p, s)
-            a = jnp.argmax(jnp.where(allowed, q, -jnp.inf), axis=-1)
+            ok_a = allowed & (np.asarray(z) > lo) if mask else allowed
+            a = jnp.argmax(jnp.where(ok_a, q, -jnp.inf), axis=-1)
             res = execute(s, a, z)
             live = ~done
             for i in np.nonzero(live & ~np.asarray(res.ran))[0]:
@@ -89,7 +92,6 @@ def first_noops(tr: T.TaskRun, target: str, best: int, decisions: int = 60) -> d
     if not zs:
         return {"failed_with_noop": 0}
     z, q = np.mean(zs, axis=0), np.mean(qs, axis=0)
-    lo = np.asarray(tr.trainer.gate_lo if tr.trainer.gate_lo is not None else np.zeros(len(names)))
     patterns = Counter(tuple(bool(x) for x in zi > lo) for zi in zs)
     return {"failed_with_noop": len(zs), "first_noop_skill": dict(skills),
             "mean_z": {names[k]: round(float(z[k]), 3) for k in range(len(names)) if z[k] > 0.005},
@@ -131,9 +133,10 @@ def main(argv=None):
         row = {f"{'mask' if m else 'no_mask'}_eps_{e}": per_seed(tr, t, m, e, best) for m in (False, True)
                for e in (0.05, 0.0)}
         row["greedy_failures"] = first_noops(tr, t, best)
+        row["greedy_failures_mask"] = first_noops(tr, t, best, mask=True)
         out["targets"][t] = row
         for k, v in row.items():
-            print(f"{t} {k}: {v if k == 'greedy_failures' else f'{np.mean(v):.2f} per seed {v}'}")
+            print(f"{t} {k}: {v if k.startswith('greedy_failures') else f'{np.mean(v):.2f} per seed {v}'}")
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(out, indent=1))

@@ -22,6 +22,7 @@ def test_the_probe_matches_table2_and_names_the_repeated_no_op(tmp_path):
         assert np.mean(row[f"no_mask_eps_{eps}"]) == pytest.approx(cell["success"])
         assert row[f"no_mask_eps_{eps}"] == pytest.approx(cell["per_seed"], abs=1e-3)
         assert all(0.0 <= x <= 1.0 for x in row[f"mask_eps_{eps}"])
+    assert "greedy_failures_mask" in row
     g = row["greedy_failures"]
     if g["failed_with_noop"]:
         assert sum(g["first_noop_skill"].values()) == g["failed_with_noop"]
