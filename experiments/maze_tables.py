@@ -34,7 +34,11 @@ def _header(meta):
     return (f"Command: `{meta['command']}`; preset `{meta['preset']}`"
             f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
             f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
-            f"{meta.get('wall_s', 0) / 60:.1f} min; "
+            f"{meta.get('wall_s', 0) / 60:.1f} min"
+            + (f" after {meta['skills_train_s'] / 60:.1f} min training the skills in the same call (end to end "
+               f"{(meta['skills_train_s'] + meta.get('wall_s', 0)) / 60:.1f} min)"
+               if meta.get("skills_train_s") else "")
+            + "; "
             + (f"representation `{meta['repr']}` ({meta.get('repr_dim', 13)}-d)" if meta.get("repr", "vfs") != "vfs"
                else f"critics `{meta['critics']}`")
             + f", policies `{meta['policies']}`."

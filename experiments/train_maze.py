@@ -523,6 +523,7 @@ def main(argv=None):
             print(f"no encoder in {repr_dir}: training it (train_repr --method {rep.base} --preset {preset.name})",
                   file=sys.stderr)
             train_repr.main(["--method", rep.base, "--preset", preset.name, "--out", repr_dir, "--dim", str(rep.dim)])
+    skills_s = None  # seconds this call spent training the skills first (None: they were there)
     if "learned" in (a.critics, a.policies):
         skills_dir = str(pathlib.Path(a.skills or f"runs/skills/{preset.name}"))
         if not (pathlib.Path(skills_dir) / "skills").exists():
@@ -530,7 +531,9 @@ def main(argv=None):
 
             print(f"no learned skills in {skills_dir}: training them (train_skills --preset {preset.name})",
                   file=sys.stderr)
+            t_skills = time.perf_counter()
             train_skills.main(["--preset", preset.name, "--out", skills_dir, "--only", "export"])
+            skills_s = time.perf_counter() - t_skills
     t_start = time.perf_counter()
     args = argv if argv is not None else sys.argv[1:]
     command = " ".join(["python -m experiments.train_maze", *args])
@@ -539,7 +542,7 @@ def main(argv=None):
             "critic_gate": a.critic_gate, "action_mask": a.action_mask, "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,
-            "repr_dir": repr_dir or None,
+            "repr_dir": repr_dir or None, "skills_train_s": skills_s,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
           f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",

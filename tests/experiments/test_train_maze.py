@@ -185,6 +185,16 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
     assert "- MultiRoom-N4-S5, eps 0.0: per seed 1.00 / 0.00; failed episodes ended on: OpenDoor 20" in md3
 
 
+def test_the_header_adds_the_skills_time_of_a_call_that_trained_them():
+    from experiments.maze_tables import _header
+
+    meta = {"command": "c", "preset": "cpu", "reduced": True, "backend": "cpu", "device_kind": "cpu", "commit": "a",
+            "date": "d", "wall_s": 3600.0, "critics": "learned", "policies": "learned"}
+    assert "training the skills" not in _header({**meta, "skills_train_s": None})
+    assert ("wall 60.0 min after 10.0 min training the skills in the same call (end to end 70.0 min);"
+            in _header({**meta, "skills_train_s": 600.0}))
+
+
 def test_rows_another_call_wrote_meanwhile_are_kept_at_each_write(tmp_path):
     from vfs_jax.run import write_json
 
