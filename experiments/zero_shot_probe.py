@@ -39,6 +39,9 @@ def load_run(folder: pathlib.Path, source: str, skills_dir: str | None = None) -
                      skills_dir=skills if "learned" in (cfg["critics"], cfg["policies"]) else "").train(stop_after=0)
 
 
+_EPISODES: dict = {}  # (target, mask) -> the compiled evaluation of one probe call's source run
+
+
 def per_seed(tr: T.TaskRun, target: str, mask: bool, eps: float, best: int) -> list[float]:
     """Each seed of config `best`: success on the target's test layouts over its own skills."""
     env = M.make(target)
@@ -46,9 +49,12 @@ def per_seed(tr: T.TaskRun, target: str, mask: bool, eps: float, best: int) -> l
     trn = dataclasses.replace(tr.trainer, env=env, cfg=dataclasses.replace(tr.trainer.cfg, action_mask=mask))
     allowed = jnp.asarray(available(trn.library, env.objects))
     keys = jax.random.split(jax.random.fold_in(tr.key, 5), tr.n_real)  # train_maze's evaluation keys
-    run = jax.jit(jax.vmap(lambda p, k: E.episodes(trn, p, layouts, k, jnp.float32(eps), None, allowed)))
+    key = (target, mask)
+    if key not in _EPISODES:  # one compile per target and mask, eps traced
+        _EPISODES[key] = jax.jit(jax.vmap(lambda p, k, e: E.episodes(trn, p, layouts, k, e, None, allowed),
+                                          in_axes=(0, 0, None)))
     params = jax.tree.map(lambda x: x[: tr.n_real], tr.state.params)
-    ok = np.asarray(jax.device_get(run(params, keys))["success"])
+    ok = np.asarray(jax.device_get(_EPISODES[key](params, keys, jnp.float32(eps)))["success"])
     return [round(float(x), 3) for x in ok[tr.cfg_of_run[: tr.n_real] == best].mean(axis=1)]
 
 
@@ -127,6 +133,7 @@ def main(argv=None):
     if bad:
         raise SystemExit(f"--targets: unknown {bad}; valid: {', '.join(T.TABLE1)}")
     tr = load_run(a.folder, a.source, a.skills)
+    _EPISODES.clear()
     best = tr.best_config()
     out = {"folder": str(a.folder), "source": a.source, "chunks_trained": len(tr.history), "targets": {}}
     for t in a.targets.split(","):
