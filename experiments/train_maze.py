@@ -293,22 +293,27 @@ class TaskRun:
             config.update(repr=rep.name, repr_dim=rep.dim)
         self.run = Run(out / task, config)
 
-    def _eval_fn(self, env, after_noop=False):
-        """One compiled evaluation per env (and no-op rule): all runs' params, any layouts, eps and cap traced."""
-        if (env.name, after_noop) not in self._evals:
+    def _eval_fn(self, env, after_noop=False, mask=False):
+        """One compiled evaluation per env, no-op rule and decision-time mask: all runs' params, any layouts, eps
+        and cap traced."""
+        if (env.name, after_noop, mask) not in self._evals:
             tr = dataclasses.replace(self.trainer, env=env)
-            self._evals[env.name, after_noop] = jax.jit(jax.vmap(lambda p, layouts, k, eps, cap, allowed: E.episodes(
-                tr, p, layouts, k, eps, cap, allowed, after_noop), in_axes=(0, None, 0, None, None, None)))
-        return self._evals[env.name, after_noop]
+            if mask:
+                tr = dataclasses.replace(tr, cfg=dataclasses.replace(tr.cfg, action_mask=True))
+            self._evals[env.name, after_noop, mask] = jax.jit(jax.vmap(
+                lambda p, layouts, k, eps, cap, allowed: E.episodes(tr, p, layouts, k, eps, cap, allowed, after_noop),
+                in_axes=(0, None, 0, None, None, None)))
+        return self._evals[env.name, after_noop, mask]
 
-    def _eval(self, env, layouts, salt, eps, cap=None, skills="all", after_noop=False):
+    def _eval(self, env, layouts, salt, eps, cap=None, skills="all", after_noop=False, mask=False):
         """`skills`: "all" (the library) or "target" (only `env`'s own skills: Table 2's protocol); `after_noop`:
-        a random skill after a no-op (`E.episodes`)."""
+        a random skill after a no-op (`E.episodes`); `mask`: pick only skills the critics read as runnable (the
+        action-mask rule at decision time, for a policy trained with or without it; diagnostics)."""
         keys = jax.random.split(jax.random.fold_in(self.key, salt), self.n_real)
         keys = shard.put(shard.pad(keys, self.n_real, self.mesh), self.mesh)
         allowed = jnp.asarray(available(self.trainer.library, env.objects) if skills == "target"
                               else (True,) * len(self.trainer.library))
-        out = self._eval_fn(env, after_noop)(self.state.params, layouts, keys, jnp.float32(eps),
+        out = self._eval_fn(env, after_noop, mask)(self.state.params, layouts, keys, jnp.float32(eps),
                                              jnp.int32(cap or env.max_steps), allowed)
         return jax.device_get(out)
 
@@ -381,14 +386,18 @@ class TaskRun:
         self.sweep_spl = [r["spl"] for r in rows]
         return choose_config(self.sweep_scores, self.sweep_spl)
 
-    def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all", after_noop: bool = False) -> dict:
-        """The chosen config's seeds on `layouts` held-out layouts of task `on` (no updates); `skills`, `after_noop`
-        as `_eval`."""
-        env = M.make(on)
-        layouts = _layouts(env, jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)  # test layouts
+    def test_layouts(self, on: str):
+        """The held-out test layouts of task `on` (never used in training, validation or the curves)."""
+        return _layouts(M.make(on), jax.random.PRNGKey(20_000 + TABLE1.index(on)), self.p.layouts)
+
+    def evaluate(self, on: str, cfg_index: int, eps: float, skills: str = "all", after_noop: bool = False,
+                 mask: bool = False) -> dict:
+        """The chosen config's seeds on the held-out test layouts of task `on` (no updates); `skills`, `after_noop`,
+        `mask` as `_eval`."""
+        layouts = self.test_layouts(on)
         # every run (one compiled shape); the chosen config's seeds are scored
-        return self._summary(self._eval(env, layouts, 5, eps, skills=skills, after_noop=after_noop), on, layouts,
-                             cfg_index)
+        return self._summary(self._eval(M.make(on), layouts, 5, eps, skills=skills, after_noop=after_noop, mask=mask),
+                             on, layouts, cfg_index)
 
     def _summary(self, ev, on: str, layouts, cfg_index: int) -> dict:
         """`E.summarize` of config `cfg_index`'s seeds in an `_eval` output on `layouts` of task `on` (padding runs,

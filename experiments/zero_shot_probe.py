@@ -23,7 +23,6 @@ import numpy as np
 
 import envs.maze as M
 from experiments import train_maze as T
-from vfs_jax.rl import evaluate as E
 from vfs_jax.rl.ddqn import DDQNConfig
 from vfs_jax.skills import available
 
@@ -39,35 +38,15 @@ def load_run(folder: pathlib.Path, source: str, skills_dir: str | None = None) -
                      skills_dir=skills if "learned" in (cfg["critics"], cfg["policies"]) else "").train(stop_after=0)
 
 
-_EPISODES: dict = {}  # (target, mask) -> the compiled evaluation of one probe call's source run
-
-
-def per_seed(tr: T.TaskRun, target: str, mask: bool, eps: float, best: int) -> list[float]:
-    """Each seed of config `best`: success on the target's test layouts over its own skills."""
-    env = M.make(target)
-    layouts = T._layouts(env, jax.random.PRNGKey(20_000 + T.TABLE1.index(target)), tr.p.layouts)
-    trn = dataclasses.replace(tr.trainer, env=env, cfg=dataclasses.replace(tr.trainer.cfg, action_mask=mask))
-    allowed = jnp.asarray(available(trn.library, env.objects))
-    keys = jax.random.split(jax.random.fold_in(tr.key, 5), tr.n_real)  # train_maze's evaluation keys
-    key = (target, mask)
-    if key not in _EPISODES:  # one compile per target and mask, eps traced
-        _EPISODES[key] = jax.jit(jax.vmap(lambda p, k, e: E.episodes(trn, p, layouts, k, e, None, allowed),
-                                          in_axes=(0, 0, None)))
-    params = jax.tree.map(lambda x: x[: tr.n_real], tr.state.params)
-    ok = np.asarray(jax.device_get(_EPISODES[key](params, keys, jnp.float32(eps)))["success"])
-    return [round(float(x), 3) for x in ok[tr.cfg_of_run[: tr.n_real] == best].mean(axis=1)]
-
-
 def first_noops(tr: T.TaskRun, target: str, best: int, mask: bool = False, decisions: int = 60) -> dict:
     """Greedy episodes on the target (`mask`: over the skills above their thresholds only): for the ones that fail,
     the skill of their first no-op, the mean Z there (the coordinates above 0.005) and the mean Q of the target's
     skills."""
     env = M.make(target)
-    layouts = T._layouts(env, jax.random.PRNGKey(20_000 + T.TABLE1.index(target)), tr.p.layouts)
+    layouts = tr.test_layouts(target)
     trn = dataclasses.replace(tr.trainer, env=env)
     names = [s.name for s in trn.library]
     allowed = np.asarray(available(trn.library, env.objects))
-    lo = np.asarray(trn.gate_lo if trn.gate_lo is not None else np.zeros(len(names)))
     act, execute = jax.jit(trn.act), jax.jit(trn.execute_batch)
     n = tr.p.layouts
     skills, zs, qs = Counter(), [], []
@@ -77,7 +56,7 @@ def first_noops(tr: T.TaskRun, target: str, best: int, mask: bool = False, decis
         first = [None] * n
         for _ in range(decisions):
             q, z = act(p, s)
-            ok_a = allowed & (np.asarray(z) > lo) if mask else allowed
+            ok_a = allowed & np.asarray(trn._above_gate(z)) if mask else allowed
             a = jnp.argmax(jnp.where(ok_a, q, -jnp.inf), axis=-1)
             res = execute(s, a, z)
             live = ~done
@@ -98,16 +77,16 @@ def first_noops(tr: T.TaskRun, target: str, best: int, mask: bool = False, decis
     if not zs:
         return {"failed_with_noop": 0}
     z, q = np.mean(zs, axis=0), np.mean(qs, axis=0)
-    patterns = Counter(tuple(bool(x) for x in zi > lo) for zi in zs)
+    patterns = Counter(tuple(bool(x) for x in row) for row in np.asarray(trn._above_gate(np.stack(zs))))
     return {"failed_with_noop": len(zs), "first_noop_skill": dict(skills),
             "mean_z": {names[k]: round(float(z[k]), 3) for k in range(len(names)) if z[k] > 0.005},
             "mean_q": {names[k]: round(float(q[k]), 3) for k in range(len(names)) if allowed[k]},
             "pattern": [names[k] for k, up in enumerate(patterns.most_common(1)[0][0]) if up],
             "pattern_share_of_failures": patterns.most_common(1)[0][1] / len(zs),
-            "pattern_in_source_replay": replay_share(tr, np.asarray(patterns.most_common(1)[0][0]), lo)}
+            "pattern_in_source_replay": replay_share(tr, trn, np.asarray(patterns.most_common(1)[0][0]))}
 
 
-def replay_share(tr: T.TaskRun, pattern, lo) -> float | None:
+def replay_share(tr: T.TaskRun, trn, pattern) -> float | None:
     """The share of the source's replay states (every run and env group) whose critics read `pattern` (bool[k]:
     which skills are above their thresholds); None for a replay of observations."""
     z = np.asarray(tr.state.buffer.data["z"])
@@ -116,7 +95,7 @@ def replay_share(tr: T.TaskRun, pattern, lo) -> float | None:
     size = np.asarray(tr.state.buffer.size)  # [runs, groups]
     held = [z[r, g, : size[r, g]] for r in range(tr.n_real) for g in range(z.shape[1])]
     states = np.concatenate(held)
-    return float(np.mean(np.all((states > lo) == pattern, axis=-1)))
+    return float(np.mean(np.all(np.asarray(trn._above_gate(states)) == pattern, axis=-1)))
 
 
 def main(argv=None):
@@ -133,12 +112,11 @@ def main(argv=None):
     if bad:
         raise SystemExit(f"--targets: unknown {bad}; valid: {', '.join(T.TABLE1)}")
     tr = load_run(a.folder, a.source, a.skills)
-    _EPISODES.clear()
     best = tr.best_config()
     out = {"folder": str(a.folder), "source": a.source, "chunks_trained": len(tr.history), "targets": {}}
     for t in a.targets.split(","):
-        row = {f"{'mask' if m else 'no_mask'}_eps_{e}": per_seed(tr, t, m, e, best) for m in (False, True)
-               for e in (0.05, 0.0)}
+        row = {f"{'mask' if m else 'no_mask'}_eps_{e}": tr.evaluate(t, best, e, "target", mask=m)["per_seed"]
+               for m in (False, True) for e in (0.05, 0.0)}
         row["greedy_failures"] = first_noops(tr, t, best)
         row["greedy_failures_mask"] = first_noops(tr, t, best, mask=True)
         out["targets"][t] = row
