@@ -18,6 +18,7 @@ default runs/skills/<preset>; trained there first when missing), and their table
 import argparse
 import dataclasses
 import functools
+import gc
 import pathlib
 import shutil
 import sys
@@ -126,7 +127,12 @@ _LONG = tuple((t, 60, 6000) for t in ("KeyCorridor-S3R3", "KeyCorridorGoal-S3R3"
 # stopped MultiRoom-N2-S4 at chunk 10 of 20, N4-S5 at 12 of 20, N6 at 26 of 40, KC7 at 34 of 40 with the rows
 # unchanged (results/maze/s26, session 26).
 _STOP = Plateau(0.95, 3)
-_SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 2000, "target_period": 500}
+# The full preset is the cpu preset's learner and schedule for every run, with a 4-config sweep (lr x gamma)
+# beside the 5 seeds: the best config on validation layouts is reported. Its earlier learner (256 envs, 2 updates
+# of 256 per iteration, 25 chunks: 8x fewer sampled transitions per collected one and a third of the updates) read
+# KC7 0.39 and KeyCorridor-S3R3 0.02 on one H100 (results/gpu_s28, session 28), where the cpu learner reads 0.99 /
+# 1.00; the GPU's advantage is the 20 runs vmapped in one call, not a larger batch per run.
+_SWEEP_FULL = tuple({"lr": lr, "gamma": g, "eps_decay_iters": 1000, "target_period": 500}
                     for lr in (2.5e-4, 1e-3) for g in (0.9, 0.95))
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 2,
@@ -141,16 +147,10 @@ PRESETS = {
                   chunks=20, eval_every=2, curve_cap=200, layouts=20, sweep=_ONE,
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
                   schedule=_LONG, task_hp=_TASK_HP, stop=_STOP),
-    "full": Preset("full", TABLE1, 5,
-                   DDQNConfig(n_envs=256, iters_per_chunk=200, buffer_size=200_000, batch_size=256,
-                              learning_starts=5000, updates_per_iter=2, env_shards=8,  # envs on up to 8 GPUs
-                              explore_noop=True),
-                   chunks=25, eval_every=1, curve_cap=400, layouts=20, sweep=_SWEEP_FULL,
-                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
-                   # the cpu sweeps' target period on the KeyCorridors (gamma stays swept): at period 500 the full
-                   # preset's KC7 read 0.38, greedy 0.01, on one H100 (docs/BENCHMARKS.md, session 25)
-                   task_hp=_TASK_HP, stop=_STOP),
 }
+# full: the cpu preset with the 4-config sweep (the cpu sweeps' target period on the KeyCorridors; gamma stays swept);
+# with --devices N its 20 runs spread over the GPUs
+PRESETS["full"] = dataclasses.replace(PRESETS["cpu"], name="full", sweep=_SWEEP_FULL)
 
 
 SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}  # HParams' fields, typed
@@ -223,6 +223,16 @@ def _skills(skills_dir: str):
     from vfs_jax.skills.bundle import load_skills
 
     return load_skills(skills_dir)
+
+
+def release_compiled():
+    """Drop every compiled program (this module's per-task trainers and jax's caches) once a task's rows are
+    written. XLA:CPU maps each executable's code into the process: the whole cpu preset in one process held eight
+    tasks' programs and hit the kernel's map limit (vm.max_map_count 65,530) at its last task, 2 h 12 min in
+    (LLVM "Cannot allocate memory", session 28)."""
+    _compiled.cache_clear()
+    jax.clear_caches()
+    gc.collect()
 
 
 def fingerprint(tree) -> str:
@@ -559,12 +569,10 @@ def main(argv=None):
 
     meta.update(seeds=preset.seeds, layouts=preset.layouts)
     table1, table2, sweep_log, curves = {}, {}, {}, {}  # this call's rows
-    trained = {}
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
                      skills_dir=skills_dir, repr_dir=repr_dir, rep=rep).train()
         best = tr.best_config()
-        trained[task] = (tr, best)
         table1[task] = {f"eps_{eps}": tr.evaluate(task, best, eps) for eps in (0.05, 0.0)}
         table1[task]["config"] = tr.p.sweep[best]
         table1[task]["chunks"] = tr.p.chunks
@@ -597,6 +605,9 @@ def main(argv=None):
         # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
         write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, t1, t2,
                       sweeps, all_curves)
+        del tr
+        if not last:  # room for the next task's programs (after the last, the caller may still use the caches)
+            release_compiled()
     shutil.rmtree(results / "partial", ignore_errors=True)  # the finished tables replace the partial ones
     return t1, t2
 

@@ -92,7 +92,9 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
     for t, gamma, period in (("KeyCorridor-S3R3", 0.9, 100), ("KeyCorridor-S6R3", 0.95, 500),
                              ("KeyCorridorGoal-S6R3", 0.95, 100), ("MultiRoom-N10-S4", 0.95, 500)):
         assert [(c["gamma"], c["target_period"]) for c in cpu.for_task(t).sweep] == [(gamma, period)], t
-    full = PRESETS["full"]  # the same periods; its gamma stays swept
+    full = PRESETS["full"]  # the cpu learner and schedule for each run, 4 configs; the same periods, gamma swept
+    assert full.ddqn == cpu.ddqn and full.schedule == cpu.schedule and full.stop == cpu.stop and len(full.sweep) == 4
+    assert full.for_task("KeyCorridorGoal-S6R3").chunks == 40 and {c["lr"] for c in full.sweep} == {2.5e-4, 1e-3}
     for t, period in (("KeyCorridor-S3R3", 100), ("KeyCorridorGoal-S6R3", 100), ("MultiRoom-N6", 500)):
         assert [(c["lr"], c["gamma"], c["target_period"]) for c in full.for_task(t).sweep] == [
             (c["lr"], c["gamma"], period) for c in full.sweep], t
@@ -285,3 +287,28 @@ def test_the_default_is_the_learned_vfs_gated_by_its_critics():
     assert T.skill_defaults(Repr("raw"), None, None) == ("oracle", False)
     assert T.skill_defaults(Repr("vfs+ae"), None, None) == ("learned", True)
     assert T.skill_defaults(Repr("vfs+vae"), None, None) == ("learned", False)
+
+
+def test_release_compiled_unmaps_the_programs_it_drops():
+    """Between tasks `train_maze` drops every compiled program: XLA:CPU maps each executable's code, and the
+    whole cpu preset in one process once hit the kernel's map limit. Checked in a child process, so this worker's
+    caches stay."""
+    import subprocess
+    import sys
+
+    code = """
+import jax, jax.numpy as jnp
+from experiments import train_maze as T
+n = lambda: sum(1 for _ in open('/proc/self/maps'))
+fs = [jax.jit(lambda x, i=i: jnp.sin(x * i).sum()) for i in range(100)]
+[f(jnp.ones(4)).block_until_ready() for f in fs]
+before = n()
+T.release_compiled()
+after = n()
+assert T._compiled.cache_info().currsize == 0
+assert after < before - 150, (before, after)
+print(before, after)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**__import__("os").environ, "JAX_PLATFORMS": "cpu"})
+    assert out.returncode == 0, out.stderr[-2000:]
