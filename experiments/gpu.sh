@@ -15,8 +15,8 @@
 #   online baseline: an encoder update per DDQN update); the logs' progress
 #   bars give the per-chunk times where a step runs out of time
 # PART mazefull (issue 13): train_maze --preset full over learned skills carried to the device (carry
-#   ["runs/skills/cpu", ".whl"]; SKILLS=<folder>, TASKS=<comma list>, default the two KC7/KC3 rows; one task is
-#   ~2.5 min of training plus its evaluations on one H100, session 25)
+#   ["runs/skills/cpu", ".whl"]; SKILLS=<folder>, TASKS=<comma list>, default the two KC7/KC3 rows; KC7's 40 chunks
+#   took 95 s on one H100, the call 174 s with its evaluations, session 28)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u

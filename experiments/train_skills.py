@@ -50,6 +50,14 @@ class Preset:
     size: int = 25  # grids pad to size x size (the largest task's side)
     critic_hidden: int = 32  # the critics' per-pose width (LearnedCritics.hidden); the GoTo network keeps 32
 
+    def __post_init__(self):
+        # the start pools are filled walker by walker, task by task: catch a size that cannot fill before any work
+        # (the full preset's held_out of 2,000 with 64 walkers failed only at evaluation, on a GPU, in session 28)
+        for field, n in (("pool", self.pool), ("held_out", self.held_out * len(self.tasks))):
+            if n % (self.walkers * len(self.tasks)):
+                raise ValueError(f"train_skills preset {self.name!r}: {field} must give a multiple of walkers x tasks "
+                                 f"({self.walkers} x {len(self.tasks)}) states, got {n}")
+
 
 PRESETS = {
     "smoke": Preset("smoke", ("KeyCorridorGoal-S3R3",), 8, 64,
@@ -61,7 +69,7 @@ PRESETS = {
     "cpu": Preset("cpu", TASKS, 16, 16 * 8 * 16, A2CConfig(n_envs=16, updates_per_chunk=250), 24,
                   CriticConfig(batch=32, updates_per_chunk=50, lr=3e-3), 36, held_out=2000, critic_hidden=16),
     "full": Preset("full", TASKS, 64, 64 * 8 * 16, A2CConfig(n_envs=64, updates_per_chunk=250), 40,
-                   CriticConfig(batch=128, updates_per_chunk=100, lr=3e-3), 40, held_out=2000),
+                   CriticConfig(batch=128, updates_per_chunk=100, lr=3e-3), 40, held_out=2048),
 }
 
 

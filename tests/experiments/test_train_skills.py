@@ -156,3 +156,19 @@ def test_critic_options_round_trip_and_old_folders_load_without_them(smoke_out, 
     (tmp_path / OPTIONS).write_text(json.dumps({**opts, "colour_match": True}))
     with pytest.raises(ValueError, match="does not hold this version"):  # its params lack the match embedding
         T.load_skills(tmp_path)
+
+
+@pytest.mark.parametrize("name", sorted(T.PRESETS))
+def test_every_preset_builds_its_start_pools(name):
+    """Each preset's training and held-out pools are valid StartSamplers (the full preset's held-out size once
+    failed only after its training, on a GPU)."""
+    from vfs_jax.skills.starts import StartSampler
+    p = T.PRESETS[name]
+    StartSampler(p.tasks, p.walkers, p.pool, size=p.size)
+    StartSampler(p.tasks, p.walkers, p.held_out * len(p.tasks), size=p.size)
+    assert p.held_out >= (64 if name == "smoke" else 2000)  # the issue: >= 2,000 held-out states per task
+
+
+def test_preset_with_unfillable_pool_is_refused():
+    with pytest.raises(ValueError, match="held_out must give a multiple of walkers x tasks"):
+        dataclasses.replace(T.PRESETS["full"], held_out=2000)
