@@ -1,5 +1,9 @@
 """An RGB-D camera inside JAX: one `mjx.ray` per pixel from the scene's `overhead` camera, Lambert shading.
 
+It draws the table and the objects, not the arm (`scene.ROBOT_GROUP`): the camera of the critics, the
+collector and the MPC must never lose an object under the arm's home pose. The offscreen GIFs
+(`experiments.gif_manip`, C MuJoCo's renderer) still show the arm.
+
 Runs under jit/vmap, so image critics and image baselines stay inside the compiled loop. Colours are the
 geoms' rgba; normals come from the hit points of neighbouring pixels (so edges are slightly soft).
 Spheres, capsules, boxes and planes are hit (mjx.ray has no cylinder; the scene uses none that show).
@@ -11,8 +15,11 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from envs.manip.scene import ROBOT_GROUP
+
 LIGHT = np.array([0.3, -0.2, 1.0]) / np.linalg.norm([0.3, -0.2, 1.0])
 BACKGROUND = np.array([0.1, 0.1, 0.12], np.float32)
+DRAWN_GROUPS = tuple(int(g != ROBOT_GROUP) for g in range(mujoco.mjNGROUP))  # mjx.ray's inclusion mask
 
 
 def camera_rays(model: mujoco.MjModel, size: int, camera: str = "overhead") -> np.ndarray:
@@ -31,7 +38,7 @@ def render(mx: mjx.Model, data: mjx.Data, rays: np.ndarray, cam: int = 0) -> tup
     origin = data.cam_xpos[cam]
     world = jnp.asarray(rays) @ data.cam_xmat[cam].T
     flat = world.reshape(-1, 3)
-    dist, gid = jax.vmap(lambda v: mjx.ray(mx, data, origin, v))(flat)
+    dist, gid = jax.vmap(lambda v: mjx.ray(mx, data, origin, v, DRAWN_GROUPS))(flat)
     hit = gid >= 0
     dist = dist.reshape(rays.shape[:2])
     hit = hit.reshape(rays.shape[:2])

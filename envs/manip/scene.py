@@ -21,6 +21,11 @@ ARM_KP, ARM_DAMPING, ARM_ARMATURE = 400.0, 40.0, 0.1
 # MJX checks only the nearest MAX_GEOM_PAIRS pairs of each collision-function group (object-object
 # pairs); pairs with the table plane are never culled, so every resting contact is kept.
 MAX_GEOM_PAIRS = 12
+# The arm's geoms (pedestal, links, suction cup) are in this geom group, which the critics' camera
+# (`render.render`) does not draw: between skills the arm waits at its home pose above the workspace,
+# where it hid 5.8% of the objects on the table from that camera (their centre pixel, chained data of
+# session 29). Groups change no physics (collisions follow contype / conaffinity).
+ROBOT_GROUP = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,13 +68,13 @@ def _arm_xml() -> str:
             f'<body name="{name}" pos="{_fmt(offset)}" gravcomp="1">'
             f'<joint name="{name}" axis="{_fmt(axis)}" range="{_fmt(rng)}"/>'
             f'<geom type="capsule" fromto="0 0 0 0 0 {length:.4g}" size="{radius}" rgba="0.85 0.85 0.88 1" '
-            'contype="0" conaffinity="0" mass="1.0"/>'
+            f'group="{ROBOT_GROUP}" contype="0" conaffinity="0" mass="1.0"/>'
         )
         closed.append("</body>")
     cup = (
         f'<body name="suction" pos="{_fmt(arm.TCP_OFFSET)}" gravcomp="1">'
         '<geom type="box" size="0.03 0.03 0.015" pos="0 0 -0.015" rgba="0.15 0.15 0.15 1" contype="0" '
-        'conaffinity="0" mass="0.1"/><site name="tcp" pos="0 0 0" size="0.005"/></body>'
+        f'conaffinity="0" mass="0.1" group="{ROBOT_GROUP}"/><site name="tcp" pos="0 0 0" size="0.005"/></body>'
     )
     return "".join(opened) + cup + "".join(closed)
 
@@ -98,7 +103,7 @@ def mjcf(config: SceneConfig = SceneConfig()) -> str:
           contype="1" conaffinity="1"/>
     <camera name="overhead" pos="0.51 0 1.05" xyaxes="0 -1 0 1 0 0" fovy="42"/>
     <body name="pedestal" pos="0 0 0"><geom type="box" size="0.08 0.08 0.025" pos="0 0 0.025"
-          rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
+          rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0" group="{ROBOT_GROUP}"/>
       {_arm_xml()}
     </body>
     {"".join(bodies)}

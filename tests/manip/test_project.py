@@ -25,7 +25,7 @@ def test_object_centres_project_onto_their_colour():
             cos = seen @ want / (np.linalg.norm(seen) * np.linalg.norm(want) + 1e-9)
             hits += cos > 0.98
             total += 1
-    assert hits >= 0.8 * total, (hits, total)  # the arm may hide an object
+    assert hits == total, (hits, total)  # the camera does not draw the arm (scene.ROBOT_GROUP)
 
 
 def test_projection_axes():

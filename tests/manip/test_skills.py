@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs.manip as manip
-from envs.manip import core, goals, skills
+from envs.manip import arm, core, goals, scene, skills
 
 BATCH = 6
 pytestmark = pytest.mark.xdist_group("manip_skills")  # one worker compiles the shared batch
@@ -142,19 +142,19 @@ def test_camera_sees_each_object_in_its_colour(env, batch):
     top = np.asarray(core.top_z(env.physics, state.data))[:10]
     half = np.tan(np.deg2rad(cam.fovy[0]) / 2)
     colours = np.array([o.rgba[:3] for o in manip.OBJECTS])
-    seen = 0
-    for i in np.nonzero(np.asarray(state.present))[0]:
+    # the camera does not draw the arm (its links, cup and pedestal are in scene.ROBOT_GROUP), which waits above
+    # the workspace after a skill: nothing is nearer than the tallest object's top, and every object is seen
+    assert (m.geom_group == scene.ROBOT_GROUP).sum() == len(arm.LINKS) + 2
+    present = np.nonzero(np.asarray(state.present))[0]
+    assert depth.min() >= cam.pos[2] - top[present].max() - 0.01
+    for i in present:
         h = cam.pos[2] - top[i]
         u = int(round((-(pos[i, 1] - cam.pos[1]) / (h * half) + 1) / 2 * 63))  # image right = world -y
         v = int(round((1 - (pos[i, 0] - cam.pos[0]) / (h * half)) / 2 * 63))  # image up = world +x
-        if depth[v, u] < h - 0.02:  # the arm is in front of this object
-            continue
-        seen += 1
         px = rgb[v, u] / 255.0
         scale = px @ colours[i] / max(colours[i] @ colours[i], 1e-6)  # shading only scales the colour
         assert np.abs(px - scale * colours[i]).max() < 0.08, (manip.OBJECTS[i].name, px, colours[i])
         assert depth[v, u] == pytest.approx(h, abs=0.01)
-    assert seen >= 3
 
 
 def test_gym_env_steps_one_skill():
