@@ -40,6 +40,7 @@ class Preset:
     chunks: int
     channels: tuple[int, ...] = (16, 32, 32)
     hidden: int = 64
+    absolute: bool = False  # the pair MLP also reads both keypoints' image positions (`ImageCritics.absolute`)
 
 
 def _preset(name, chunks, batch, updates, **kw):
@@ -99,6 +100,23 @@ def metrics(v_hat, t, threshold=None) -> dict:
             "move_failures_in_data": float(1 - t["success"][move].mean()) if move.any() else None}
 
 
+def keypoint_errors(critics, params, data: Dataset, batch: int = 256) -> dict | None:
+    """Where the keypoint head's reading goes wrong (diagnostics, not bars): each present object's keypoint
+    error in pixels against its projected centre, and objects read absent / present the other way round."""
+    if getattr(critics, "head", None) != "keypoints" or data.aux is None:
+        return None
+    fn = jax.jit(functools.partial(critics.keypoints, params))
+    n = data.aux.shape[0]
+    parts = [fn(jax.tree.map(lambda x: x[i:i + batch], data.obs)) for i in range(0, n, batch)]
+    pos, logit = (np.concatenate([np.asarray(q[j]) for q in parts]) for j in (0, 1))
+    where = np.asarray(data.aux)
+    on = where[..., 2] > 0.5
+    px = np.linalg.norm(pos - where[..., :2], axis=-1)[on] * (critics.image_size - 1) / 2
+    return {"objects_present": int(on.sum()), "keypoint_px_mean": float(px.mean()),
+            "keypoint_px_p95": float(np.percentile(px, 95)), "keypoint_px_over_2": float((px > 2).mean()),
+            "present_read_absent": float((logit[on] < 0).mean()), "absent_read_present": float((logit[~on] > 0).mean())}
+
+
 def calibration_png(path, v_hat, t, title):
     import matplotlib
 
@@ -144,7 +162,9 @@ def ensure_data(task: str, preset: str, data=None) -> pathlib.Path:
 
 
 def make_critics(p: Preset, input_kind: str):
-    return ImageCritics(channels=p.channels, hidden=p.hidden) if input_kind == "image" else StateCritics()
+    if input_kind == "image":
+        return ImageCritics(channels=p.channels, hidden=p.hidden, absolute=p.absolute)
+    return StateCritics()
 
 
 def fit(p: Preset, task: str, input_kind: str, data: pathlib.Path, out: pathlib.Path):
@@ -178,8 +198,12 @@ def main(argv=None):
     ap.add_argument("--data", default=None, help="shard folder (default data/manip/<task>/<preset>)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None)
+    ap.add_argument("--absolute", action=argparse.BooleanOptionalAction, default=None,
+                    help="the pair MLP also reads both keypoints' image positions (default: the preset's)")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
+    if a.absolute is not None:
+        p = dataclasses.replace(p, absolute=a.absolute)
     t0 = time.perf_counter()
     data = ensure_data(a.task, p.name, a.data)
     sub = a.input
@@ -197,6 +221,7 @@ def report(p: Preset, task: str, input_kind: str, data, fitted, results: pathlib
     m_train = metrics(predict(critics, params, train.obs), t_train)
     v_test = predict(critics, params, test.obs)
     m_test = metrics(v_test, t_test, m_train["holds_threshold"])
+    m_test["keypoints"] = keypoint_errors(critics, params, test)
     bars = {"mae_absent": 0.03, "mae_held": 0.03, "mae_to_move": 0.03, "holds_f1": 0.98}
     met = {k: (m_test[k] <= b if k != "holds_f1" else m_test[k] >= b) if m_test[k] is not None else None
            for k, b in bars.items()}

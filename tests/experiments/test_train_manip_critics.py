@@ -23,6 +23,7 @@ def test_smoke_writes_metrics_and_calibration(smoke):
     assert m["preset"] == "smoke" and m["reduced"] and len(m["history"]) == 2
     assert set(m["held_out"]) >= {"mae_absent", "mae_held", "mae_to_move", "holds_f1"}
     assert m["held_out"]["n"]["absent"] > 0 and m["bytes_per_transition"] > 64 * 64 * 3
+    assert m["held_out"]["keypoints"]["objects_present"] > 0 and m["held_out"]["keypoints"]["keypoint_px_mean"] >= 0
     assert (res / "calibration.png").stat().st_size > 0 and payload["held_out"] == m["held_out"]
 
 
@@ -37,3 +38,33 @@ def test_data_of_another_task_is_refused(smoke):
     _, args, _ = smoke
     with pytest.raises(SystemExit, match="holds shards of Tabletop-O5, not of --task Tabletop-O10"):
         T.main(args + ["--task", "Tabletop-O10"])
+
+
+def test_keypoint_errors_on_a_hand_case():
+    """Keypoints 2 px off for one object and exact for another, one present object read absent, one absent read
+    present: the diagnostics say so."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    import numpy as np
+
+    from vfs_jax.rl.value_regression import Dataset
+
+    @dataclasses.dataclass(frozen=True)
+    class Fake:
+        head: str = "keypoints"
+        image_size: int = 64
+
+        def keypoints(self, params, obs):
+            pos = jnp.zeros(obs.shape + (3, 2)).at[..., 0, 0].set(2 * 2 / 63)  # object 0: 2 px down
+            logit = jnp.broadcast_to(jnp.asarray([1.0, -1.0, 1.0]), obs.shape + (3,))
+            return pos, logit
+
+    where = np.zeros((4, 3, 3), np.float32)
+    where[..., 2] = [1, 1, 0]  # objects 0, 1 present, 2 absent
+    data = Dataset(jnp.zeros(4), jnp.zeros((4, 1)), jnp.zeros((4, 1)), jnp.asarray(where))
+    k = T.keypoint_errors(Fake(), None, data, batch=3)
+    assert k["objects_present"] == 8
+    np.testing.assert_allclose([k["keypoint_px_mean"], k["keypoint_px_over_2"]], [1.0, 0.0], atol=1e-5)
+    assert k["present_read_absent"] == 0.5 and k["absent_read_present"] == 1.0
+    assert T.keypoint_errors(dataclasses.replace(Fake(), head="dense"), None, data) is None

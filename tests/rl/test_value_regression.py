@@ -124,3 +124,26 @@ def test_keypoint_supervision_is_a_finite_scalar_and_lowest_at_the_truth():
         assert "keypoints" in str(e)
     else:
         raise AssertionError("the dense head accepted keypoint supervision")
+
+
+def test_pair_head_reads_absolute_positions_only_when_asked():
+    """Translating every keypoint together keeps the offsets: the relative pair head gives the same values, the
+    `absolute` one (for the camera's perspective) does not; `keypoints` reads the head's own attention."""
+    from vfs_jax.repr.image_critics import _Pairs
+
+    pos = jax.random.uniform(jax.random.PRNGKey(0), (10, 2))
+    feats = jax.random.normal(jax.random.PRNGKey(1), (10, 1))
+    for absolute, same in ((False, True), (True, False)):
+        head = _Pairs(8, 10, absolute)
+        params = head.init(jax.random.PRNGKey(2), pos, feats)
+        a, b = head.apply(params, pos, feats), head.apply(params, pos + 0.3, feats)
+        chex.assert_shape(a, (90,))
+        assert bool(jnp.allclose(a, b, atol=1e-6)) == same
+    critics = ImageCritics(image_size=16, channels=(4, 4), hidden=8, absolute=True)
+    params = critics.init(jax.random.PRNGKey(0))
+    obs = CameraObs(jnp.asarray(np.random.default_rng(0).integers(0, 255, (2, 16, 16, 3)), jnp.uint8),
+                    jnp.full((2, 16, 16), 900, jnp.uint16))
+    pos, logit = critics.keypoints(params, obs)
+    chex.assert_shape((pos, logit), ((2, 10, 2), (2, 10)))
+    assert bool((jnp.abs(pos) <= 1).all())
+    np.testing.assert_allclose(np.asarray(logit), np.asarray(critics._apply(params, obs)[2]), rtol=1e-6)

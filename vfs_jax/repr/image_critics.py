@@ -54,6 +54,7 @@ class _Keypoints(nn.Module):
     channels: tuple[int, ...]
     hidden: int
     n_objects: int = 10
+    absolute: bool = False
 
     @nn.compact
     def __call__(self, x):
@@ -66,7 +67,7 @@ class _Keypoints(nn.Module):
         pos = att.T @ cell_centres(w, size)  # [n, 2]: (row, column) in [-1, 1]
         feat = att.T @ x.reshape(w * h, -1)  # [n, C]: the features where each object is
         present = nn.Dense(1, name="present")(jnp.concatenate([feat, logit.max(0)[:, None]], -1))  # [n, 1]
-        return _Pairs(self.hidden, self.n_objects)(pos * w, present), logit, present[:, 0]
+        return _Pairs(self.hidden, self.n_objects, self.absolute)(pos * w, present), logit, present[:, 0]
 
 
 def cell_centres(cells: int, size: int) -> jax.Array:
@@ -79,17 +80,22 @@ def cell_centres(cells: int, size: int) -> jax.Array:
 
 class _Pairs(nn.Module):
     """One small MLP shared by all 90 ordered pairs (A, B): A - B offset and distance (in the units of
-    `pos`), each object's features and a learned embedding per object (which carries its size)."""
+    `pos`), each object's features and a learned embedding per object (which carries its size); with
+    `absolute`, both positions too (an image offset between objects of different heights depends on where
+    they are in the frame: the camera's perspective)."""
 
     hidden: int
     n_objects: int = 10
+    absolute: bool = False
 
     @nn.compact
     def __call__(self, pos, feats):
         a, b = _pairs(self.n_objects)
         emb = nn.Embed(self.n_objects, 8, name="object")(jnp.arange(self.n_objects))
         d = pos[a] - pos[b]
-        z = jnp.concatenate([d, jnp.linalg.norm(d, axis=-1, keepdims=True), feats[a], feats[b], emb[a], emb[b]], -1)
+        where = [pos[a], pos[b]] if self.absolute else []
+        z = jnp.concatenate([d, jnp.linalg.norm(d, axis=-1, keepdims=True), *where, feats[a], feats[b], emb[a],
+                             emb[b]], -1)
         z = nn.relu(nn.Dense(self.hidden, name="pair0")(z))
         z = nn.relu(nn.Dense(self.hidden, name="pair1")(z))
         return nn.Dense(1, name="value")(z)[:, 0]  # [90] logits, skill order (A major)
@@ -129,6 +135,7 @@ class ImageCritics:
     channels: tuple[int, ...] = (32, 64, 64, 128)
     hidden: int = 256
     head: str = "keypoints"  # "keypoints" (object-centric, the default) or "dense" (a dense layer over the map)
+    absolute: bool = False  # keypoint head: the pair MLP also reads both keypoints' image positions
     dim: int = N_SKILLS
 
     def __post_init__(self):
@@ -138,7 +145,7 @@ class ImageCritics:
     @property
     def module(self):
         if self.head == "keypoints":
-            return _Keypoints(self.channels, self.hidden)
+            return _Keypoints(self.channels, self.hidden, absolute=self.absolute)
         return _CNN(self.channels, self.hidden, self.dim)
 
     def init(self, key):
@@ -151,6 +158,16 @@ class ImageCritics:
 
     def logits(self, params, obs: CameraObs) -> jax.Array:
         return self._apply(params, obs)[0]
+
+    def keypoints(self, params, obs: CameraObs) -> tuple[jax.Array, jax.Array]:
+        """(f32[..., n, 2] each object's keypoint, (row, column) in [-1, 1] as `envs.manip.render.project`;
+        f32[..., n] its presence logit): what the keypoint head reads, for diagnostics."""
+        if self.head != "keypoints":
+            raise ValueError("ImageCritics.keypoints needs head='keypoints'")
+        _, logit, present = self._apply(params, obs)
+        cells = int(round(logit.shape[-2] ** 0.5))
+        pos = jnp.einsum("...cn,cd->...nd", jax.nn.softmax(logit, axis=-2), cell_centres(cells, self.image_size))
+        return pos, present
 
     def supervision(self, params, obs: CameraObs, where: jax.Array) -> jax.Array:
         """The optional auxiliary loss of the keypoint head, used in training only (the critics still read
