@@ -303,17 +303,17 @@ class TaskRun:
             config.update(repr=rep.name, repr_dim=rep.dim)
         self.run = Run(out / task, config)
 
-    def _eval_fn(self, env, after_noop=False, mask=False):
-        """One compiled evaluation per env, no-op rule and decision-time mask: all runs' params, any layouts, eps
-        and cap traced."""
-        if (env.name, after_noop, mask) not in self._evals:
+    def _eval_fn(self, env, mask=False):
+        """One compiled evaluation per env and decision-time mask: all runs' params, any layouts, eps, cap, allowed
+        skills and no-op rule traced (each compile of the learned skills' evaluation costs tens of seconds)."""
+        if (env.name, mask) not in self._evals:
             tr = dataclasses.replace(self.trainer, env=env)
             if mask:
                 tr = dataclasses.replace(tr, cfg=dataclasses.replace(tr.cfg, action_mask=True))
-            self._evals[env.name, after_noop, mask] = jax.jit(jax.vmap(
-                lambda p, layouts, k, eps, cap, allowed: E.episodes(tr, p, layouts, k, eps, cap, allowed, after_noop),
-                in_axes=(0, None, 0, None, None, None)))
-        return self._evals[env.name, after_noop, mask]
+            self._evals[env.name, mask] = jax.jit(jax.vmap(
+                lambda p, layouts, k, eps, cap, allowed, rule: E.episodes(tr, p, layouts, k, eps, cap, allowed, rule),
+                in_axes=(0, None, 0, None, None, None, None)))
+        return self._evals[env.name, mask]
 
     def _eval(self, env, layouts, salt, eps, cap=None, skills="all", after_noop=False, mask=False):
         """`skills`: "all" (the library) or "target" (only `env`'s own skills: Table 2's protocol); `after_noop`:
@@ -323,8 +323,8 @@ class TaskRun:
         keys = shard.put(shard.pad(keys, self.n_real, self.mesh), self.mesh)
         allowed = jnp.asarray(available(self.trainer.library, env.objects) if skills == "target"
                               else (True,) * len(self.trainer.library))
-        out = self._eval_fn(env, after_noop, mask)(self.state.params, layouts, keys, jnp.float32(eps),
-                                             jnp.int32(cap or env.max_steps), allowed)
+        out = self._eval_fn(env, mask)(self.state.params, layouts, keys, jnp.float32(eps),
+                                       jnp.int32(cap or env.max_steps), allowed, jnp.bool_(after_noop))
         return jax.device_get(out)
 
     def train(self, stop_after: int | None = None):

@@ -24,9 +24,9 @@ def test_a_greedy_no_op_loops_to_the_budget_and_the_rule_breaks_it():
     stuck = index(LIB, "Pickup(ball)")  # MultiRoom holds no ball: a one-step no-op in every state
     params["params"]["Dense_1"]["bias"] = params["params"]["Dense_1"]["bias"].at[stuck].set(1.0)
     layouts = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 16))
-    run = jax.jit(lambda rule: E.episodes(tr, params, layouts, jax.random.PRNGKey(2), 0.0, after_noop=rule),
-                  static_argnums=0)
-    plain, ruled = run(False), run(True)
+    run = jax.jit(lambda rule: E.episodes(tr, params, layouts, jax.random.PRNGKey(2), 0.0, after_noop=rule))
+    plain, ruled = run(jnp.bool_(False)), run(jnp.bool_(True))
+    assert run._cache_size() == 1  # the rule is traced: one compiled evaluation serves both
     assert not plain["success"].any()
     np.testing.assert_array_equal(plain["skills"], env.max_steps)  # every decision the same no-op, one step each
     np.testing.assert_array_equal(plain["steps"], env.max_steps)

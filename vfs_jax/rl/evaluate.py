@@ -12,14 +12,15 @@ from vfs_jax.rl import explore
 from vfs_jax.rl.ddqn import Trainer, eps_greedy
 
 
-def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None, after_noop: bool = False):
+def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None, after_noop=False):
     """Run one episode from each layout (batched `State`) with epsilon-greedy Q(Z, .): success, low-level
     steps, skills used and the last skill picked (what a failed episode ended on, e.g. a no-op it repeated),
     each [N]. An episode ends as the env ends it (terminated or max_steps), or after
     `cap` decisions (may be traced; default max_steps, which no episode can exceed: every skill costs at
     least one low-level step). `allowed` (bool[k], may be traced): the skills the policy picks among
-    (`vfs_jax.skills.available`: a zero-shot target's own skills); default all. `after_noop` (static): the
-    skill after a one-step no-op is random, as in training with `DDQNConfig.explore_noop`."""
+    (`vfs_jax.skills.available`: a zero-shot target's own skills); default all. `after_noop` (bool, may be
+    traced, so one compiled evaluation serves both rules): the skill after a one-step no-op is random, as in
+    training with `DDQNConfig.explore_noop`."""
     n = layouts.agent_dir.shape[0]
     cap = tr.env.max_steps if cap is None else cap
 
@@ -31,7 +32,7 @@ def episodes(tr: Trainer, params, layouts, key, eps, cap=None, allowed=None, aft
         states, done, success, steps, skills, key, t, noop, last = c
         key, k1, k2 = jax.random.split(key, 3)
         q, z = tr.act(params, states)
-        e = explore.after_noop(eps, noop) if after_noop else eps
+        e = jnp.where(after_noop, explore.after_noop(eps, noop), eps)
         a = eps_greedy(k1, k2, q, e, tr.runnable(z, allowed))
         res = tr.execute_batch(states, a, z)
         live = ~done
