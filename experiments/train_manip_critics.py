@@ -200,10 +200,17 @@ def main(argv=None):
     ap.add_argument("--results", default=None)
     ap.add_argument("--absolute", action=argparse.BooleanOptionalAction, default=None,
                     help="the pair MLP also reads both keypoints' image positions (default: the preset's)")
+    ap.add_argument("--chunks", type=int, default=None,
+                    help="training chunks (default: the preset's); the step size decays to zero over all of them")
     a = ap.parse_args(argv)
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     if a.absolute is not None:
         p = dataclasses.replace(p, absolute=a.absolute)
+    if a.chunks is not None:
+        if a.chunks < 1:
+            raise SystemExit(f"--chunks must be >= 1, got {a.chunks}")
+        p = dataclasses.replace(p, chunks=a.chunks, fit=dataclasses.replace(
+            p.fit, decay_steps=a.chunks * p.fit.updates_per_chunk if p.fit.decay_steps else 0))
     t0 = time.perf_counter()
     data = ensure_data(a.task, p.name, a.data)
     sub = a.input

@@ -68,3 +68,13 @@ def test_keypoint_errors_on_a_hand_case():
     np.testing.assert_allclose([k["keypoint_px_mean"], k["keypoint_px_over_2"]], [1.0, 0.0], atol=1e-5)
     assert k["present_read_absent"] == 0.5 and k["absent_read_present"] == 1.0
     assert T.keypoint_errors(dataclasses.replace(Fake(), head="dense"), None, data) is None
+
+
+def test_chunks_override_lengthens_the_fit_and_its_decay(smoke):
+    root, _, _ = smoke
+    args = ["--preset", "smoke", "--data", str(root / "data"), "--out", str(root / "out3"), "--chunks", "3"]
+    payload = T.main(args)
+    assert len(payload["history"]) == 3
+    assert payload["config"]["chunks"] == 3 and payload["config"]["fit"]["decay_steps"] == 3 * 5
+    with pytest.raises(SystemExit, match="--chunks must be >= 1"):
+        T.main(args[:-1] + ["0"])
