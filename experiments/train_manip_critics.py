@@ -52,7 +52,8 @@ def _preset(name, chunks, batch, updates, **kw):
 
 PRESETS = {
     "smoke": _preset("smoke", 2, 8, 5, channels=(8, 8), hidden=16),
-    "cpu": _preset("cpu", 50, 64, 200, channels=(16, 32, 32), hidden=64),
+    # cpu: 100 chunks (20,000 updates), the first count to meet all four bars (session 29: 50 left F1 at 0.979)
+    "cpu": _preset("cpu", 100, 64, 200, channels=(16, 32, 32), hidden=64),
     "full": _preset("full", 40, 256, 500, channels=(32, 64, 64), hidden=128),
 }
 
