@@ -29,7 +29,7 @@ from experiments import runinfo
 from vfs_jax.data import shards as S
 from vfs_jax.repr.critics import best_split
 from vfs_jax.repr.image_critics import CameraObs, ImageCritics, StateCritics
-from vfs_jax.rl.value_regression import Dataset, FitConfig, ValueFit, predict, targets
+from vfs_jax.rl.value_regression import Dataset, FitConfig, ValueFit, in_batches, predict, targets
 from vfs_jax.run import Run, run_chunks, write_json
 
 
@@ -106,10 +106,7 @@ def keypoint_errors(critics, params, data: Dataset, batch: int = 256) -> dict | 
     error in pixels against its projected centre, and objects read absent / present the other way round."""
     if getattr(critics, "head", None) != "keypoints" or data.aux is None:
         return None
-    fn = jax.jit(functools.partial(critics.keypoints, params))
-    n = data.aux.shape[0]
-    parts = [fn(jax.tree.map(lambda x: x[i:i + batch], data.obs)) for i in range(0, n, batch)]
-    pos, logit = (np.concatenate([np.asarray(q[j]) for q in parts]) for j in (0, 1))
+    pos, logit = in_batches(jax.jit(functools.partial(critics.keypoints, params)), data.obs, batch)
     where = np.asarray(data.aux)
     on = where[..., 2] > 0.5
     px = np.linalg.norm(pos - where[..., :2], axis=-1)[on] * (critics.image_size - 1) / 2

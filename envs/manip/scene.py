@@ -23,8 +23,9 @@ ARM_KP, ARM_DAMPING, ARM_ARMATURE = 400.0, 40.0, 0.1
 MAX_GEOM_PAIRS = 12
 # The arm's geoms (pedestal, links, suction cup) are in this geom group, which the critics' camera
 # (`render.render`) does not draw: between skills the arm waits at its home pose above the workspace,
-# where it hid 5.8% of the objects on the table from that camera (their centre pixel, chained data of
-# session 29). Groups change no physics (collisions follow contype / conaffinity).
+# where it hid 5.5% of the objects on the table from that camera at their centre pixel (the first two cpu
+# shards, `experiments.probe_manip_camera`, session 29). Groups change no physics (collisions follow
+# contype / conaffinity).
 ROBOT_GROUP = 3
 
 

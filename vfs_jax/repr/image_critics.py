@@ -165,9 +165,13 @@ class ImageCritics:
         if self.head != "keypoints":
             raise ValueError("ImageCritics.keypoints needs head='keypoints'")
         _, logit, present = self._apply(params, obs)
+        _, grid = self._grid(logit)
+        return jnp.einsum("...cn,cd->...nd", jax.nn.softmax(logit, axis=-2), grid), present
+
+    def _grid(self, logit):
+        """(cells per side, f32[cells^2, 2] their centres) of the keypoint head's attention logits [..., cells^2, n]."""
         cells = int(round(logit.shape[-2] ** 0.5))
-        pos = jnp.einsum("...cn,cd->...nd", jax.nn.softmax(logit, axis=-2), cell_centres(cells, self.image_size))
-        return pos, present
+        return cells, cell_centres(cells, self.image_size)
 
     def supervision(self, params, obs: CameraObs, where: jax.Array) -> jax.Array:
         """The optional auxiliary loss of the keypoint head, used in training only (the critics still read
@@ -178,8 +182,7 @@ class ImageCritics:
         if self.head != "keypoints":
             raise ValueError("ImageCritics.supervision needs head='keypoints'")
         _, logit, present = self._apply(params, obs)  # [..., cells, n], [..., n]
-        cells = int(round(logit.shape[-2] ** 0.5))
-        grid = cell_centres(cells, self.image_size)  # [cells^2, 2]
+        cells, grid = self._grid(logit)  # grid [cells^2, 2]
         d2 = ((where[..., None, :, :2] - grid[:, None]) ** 2).sum(-1)  # [..., cells^2, n]
         sigma = 0.6 * 2.0 / cells
         bump = jax.nn.softmax(-d2 / (2 * sigma ** 2), axis=-2)

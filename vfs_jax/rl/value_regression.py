@@ -111,9 +111,14 @@ def _embed(critics):
     return jax.jit(critics.__call__)
 
 
+def in_batches(fn, obs, batch: int = 256):
+    """`fn(obs)` over a dataset's observations (any pytree, leading axis n) `batch` at a time, as numpy (`fn`
+    may return a pytree)."""
+    n = jax.tree.leaves(obs)[0].shape[0]
+    parts = [fn(jax.tree.map(lambda x: x[i:i + batch], obs)) for i in range(0, n, batch)]
+    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+
+
 def predict(critics, params, obs, batch: int = 256) -> np.ndarray:
     """f32[n, k]: the critics' values over a dataset's observations, `batch` at a time."""
-    fn = _embed(critics)
-    n = jax.tree.leaves(obs)[0].shape[0]
-    return np.concatenate([np.asarray(fn(params, jax.tree.map(lambda x: x[i:i + batch], obs)))
-                           for i in range(0, n, batch)])
+    return in_batches(functools.partial(_embed(critics), params), obs, batch)
