@@ -28,11 +28,12 @@ def table3_md(payload: dict) -> str:
              + " | ".join(f"{c} paper" for c in cols) + " |",
              "|---|---|" + "---|" * (2 * len(cols))]
     cost = lambda r: r.get("cost", "final")
-    keys = sorted({(r["method"], r["planner"], cost(r)) for r in payload["rows"]})
-    for method, planner, c_ in keys:
+    planner = lambda r: r["planner"] + r.get("budget_label", "")  # the preset's K and rounds unless it says
+    keys = sorted({(r["method"], planner(r), cost(r)) for r in payload["rows"]})
+    for method, label, c_ in keys:
         cells = []
         for c in cols:
-            r = [x for x in payload["rows"] if (x["method"], x["planner"], cost(x)) == (method, planner, c_)
+            r = [x for x in payload["rows"] if (x["method"], planner(x), cost(x)) == (method, label, c_)
                  and x["task"].endswith(c)]
             if not r:
                 cells.append("not run")
@@ -40,7 +41,7 @@ def table3_md(payload: dict) -> str:
             lo, hi = r[0]["ci95"]
             cells.append(f"{r[0]['success']:.2f} ({lo:.2f}-{hi:.2f}) [{r[0]['success_first20']:.2f}], n={r[0]['n']}")
         ref = paper["rows"].get(method, [None] * len(cols))
-        lines.append(f"| {method} | {planner}, cost {c_} | " + " | ".join(cells) + " | "
+        lines.append(f"| {method} | {label}, cost {c_} | " + " | ".join(cells) + " | "
                      + " | ".join("-" if v is None else f"{v:.2f}" for v in ref) + " |")
     runs = {}
     for r in payload["rows"]:  # the calls behind the rows, when more than this one wrote them

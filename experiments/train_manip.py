@@ -215,6 +215,10 @@ def main(argv=None):
     ap.add_argument("--methods", default=",".join(manip_methods.METHODS))
     ap.add_argument("--planners", default="random,cem,mppi")
     ap.add_argument("--cost", default="final", help="planner costs, comma-separated: final (paper), min, sum")
+    ap.add_argument("--candidates", type=int, default=None,
+                    help="K candidate sequences per round (default: the preset's, the paper's 50)")
+    ap.add_argument("--rounds", type=int, default=None,
+                    help="CEM / MPPI rounds of K candidates (default: the preset's; random shooting always 1)")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
                     help="skills on c (C MuJoCo, CPU default) or mjx (one jitted episode, accelerator default)")
     ap.add_argument("--devices", type=int, default=None,
@@ -248,9 +252,13 @@ def main(argv=None):
     for m in methods:
         if m not in manip_methods.ALL:
             ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.ALL)}")
+    for flag, v in (("--candidates", a.candidates), ("--rounds", a.rounds)):
+        if v is not None and v < 1:
+            ap.error(f"{flag} must be a positive int, got {v}")
+    p = dataclasses.replace(p, candidates=a.candidates or p.candidates, iterations=a.rounds or p.iterations)
     for k in planners:
         try:
-            PlannerConfig(kind=k)
+            PlannerConfig(kind=k, candidates=p.candidates)
         except ValueError as e:
             ap.error(f"--planners: {e}")
     if a.data is not None and len(tasks) != 1:
@@ -296,7 +304,9 @@ def main(argv=None):
                     eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
                                    jax.random.PRNGKey(5), 2 * horizon, backend, a.devices)
                     ok = np.asarray(eps.success)
-                    rows.append({"task": task, "method": name, "planner": k, "cost": cost, "success": float(ok.mean()),
+                    rows.append({"task": task, "method": name, "planner": k, "cost": cost,
+                                 "candidates": cfg.candidates, "rounds": cfg.iterations,
+                                 "budget_label": budget_label(cfg, PRESETS[p.name]), "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
                                  "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
@@ -322,6 +332,15 @@ def main(argv=None):
     return write_table3(results, payload)
 
 
+def budget_label(cfg: PlannerConfig, preset: Preset) -> str:
+    """'' for the preset's planner budget, else ' K=200 x 8 rounds' (or ' K=200' for random shooting): set
+    apart in Table 3, so a row at another budget never replaces the preset's."""
+    rounds = 1 if cfg.kind == "random" else preset.iterations
+    if (cfg.candidates, cfg.iterations) == (preset.candidates, rounds):
+        return ""
+    return f" K={cfg.candidates}" + (f" x {cfg.iterations} rounds" if cfg.kind != "random" else "")
+
+
 def _tagged(table: dict) -> list:
     """The table's rows, each naming the call that measured it (rows written before rows did: the table's)."""
     return [{"run": {k: table[k] for k in ("command", "commit", "date")}, **r} for r in table["rows"]]
@@ -336,7 +355,7 @@ def write_table3(results: pathlib.Path, payload: dict) -> dict:
     if old.exists():
         prev = json.loads(old.read_text())
         if prev.get("preset") == payload["preset"]:
-            key = lambda r: (r["task"], r["method"], r["planner"], r.get("cost", "final"))
+            key = lambda r: (r["task"], r["method"], r["planner"], r.get("cost", "final"), r.get("budget_label", ""))
             ran = {key(r) for r in payload["rows"]}
             keep = [r for r in _tagged(prev) if key(r) not in ran]
             payload = {**payload, "rows": keep + payload["rows"],

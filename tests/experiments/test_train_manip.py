@@ -65,6 +65,22 @@ def test_rerun_reuses_data_critics_and_models(smoke):
     assert len(calls) == 2 and "Rows by the call that measured them" in md
 
 
+def test_another_planner_budget_is_a_row_of_its_own(smoke):
+    root, args, payload = smoke
+    data = str(root / "out" / "Tabletop-O5" / "data")
+    again = T.main(args + ["--methods", "VFS", "--planners", "cem", "--candidates", "6", "--rounds", "3", "--data", data])
+    new = [r for r in again["rows"] if r.get("budget_label")]
+    assert [(r["planner"], r["candidates"], r["rounds"], r["budget_label"]) for r in new] == [
+        ("cem", 6, 3, " K=6 x 3 rounds")]
+    # the preset's rows stay (random shooting at K = 8 is not replaced by this call)
+    assert [r for r in again["rows"] if r["planner"] == "random"] == payload["rows"]
+    assert "| VFS | cem K=6 x 3 rounds, cost final |" in (root / "res" / "table3.md").read_text()
+    preset = T.PRESETS["smoke"]
+    assert T.budget_label(T.PlannerConfig("random", candidates=8), preset) == ""
+    assert T.budget_label(T.PlannerConfig("mppi", candidates=8, iterations=2), preset) == ""
+    assert T.budget_label(T.PlannerConfig("random", candidates=20), preset) == " K=20"
+
+
 def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--methods", "PCA"])
@@ -75,6 +91,9 @@ def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--planners", "greedy"])
     assert "PlannerConfig.kind" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        T.main(["--preset", "smoke", "--rounds", "0"])
+    assert "--rounds must be a positive int, got 0" in capsys.readouterr().err
 
 
 @pytest.mark.slow
