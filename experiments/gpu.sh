@@ -17,11 +17,16 @@
 # PART mazefull (issue 13): train_maze --preset full over learned skills carried to the device (carry
 #   ["runs/skills/cpu", ".whl"]; SKILLS=<folder>, TASKS=<comma list>, default the two KC7/KC3 rows; KC7's 40 chunks
 #   took 95 s on one H100, the call 174 s with its evaluations, session 28)
+# PART mazeall (issue 13): the full preset end to end in two calls on one warm machine (the same command twice):
+#   the first trains `train_skills --preset full` into runs/gpu_skills_full (kept on the machine, a copy of the
+#   exported networks under $OUT/skills_full to carry back on a cold machine); once that folder holds the skills,
+#   the call runs `train_maze --preset full` on every task over them (checkpoints in runs/gpu_maze_full: a call cut
+#   off by its limit resumes in the next)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines|mazefull) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall" >&2; exit 2 ;; esac
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -70,6 +75,15 @@ case $part in
   mazefull)
     step "${MAZE_S:-540}" experiments.train_maze --preset full --skills "${SKILLS:-runs/skills/cpu}" \
       --tasks "${TASKS:-KeyCorridorGoal-S6R3,KeyCorridor-S3R3}" --out /tmp/maze_full --results "$out/maze_full" ;;
+  mazeall)
+    sk=runs/gpu_skills_full
+    if [ ! -e "$sk/skills" ]; then
+      step "${TRAIN_S:-570}" experiments.train_skills --preset full --out "$sk" --results "$out/skills_full_metrics"
+      [ -e "$sk/skills" ] && mkdir -p "$out/skills_full" && cp -r "$sk/skills" "$sk"/*.json "$out/skills_full/"
+    else
+      step "${MAZE_S:-580}" experiments.train_maze --preset full --skills "$sk" --out runs/gpu_maze_full \
+        --results "$out/maze_full"
+    fi ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
