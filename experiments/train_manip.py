@@ -58,6 +58,7 @@ class Preset:
     candidates: int = 50
     horizon: dict | None = None  # None: the paper's H per task
     iterations: int = 4  # CEM / MPPI rounds
+    model_chunks: int | None = None  # the one-step models' chunks (None: `chunks`, which the encoders train for)
     image_channels: tuple[int, ...] = (32, 64)
     image_hidden: int = 512
     image_size: int = 16  # the pooled image of Raw Image and of the VAE / CPC encoders
@@ -93,8 +94,9 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
     fit = ModelFit(p.model, method.model)
     train = transitions(method, data, range(n_train))
     test = transitions(method, data, range(n_train, n))
+    chunks = p.model_chunks or p.chunks
     config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
-              "net": repr(method.model), "chunks": p.chunks, "data": str(data), "train_shards": n_train,
+              "net": repr(method.model), "chunks": chunks, "data": str(data), "train_shards": n_train,
               "critics": critics_run if method.name in manip_methods.READS_CRITICS else None}
     if method.name in manip_methods.ENCODED:
         config["encoder"] = critics_run
@@ -103,10 +105,12 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
     if bind is not None:  # new critics / encoder, new folder: the model is never resumed over another x
         tag = json.dumps(bind, sort_keys=True, default=str).encode()
         folder += "-" + hashlib.sha1(tag).hexdigest()[:8]
+    if chunks != p.chunks:  # a longer (or shorter) fit is a run of its own beside the encoders' length
+        folder += f"-c{chunks}"
     run = Run(out / "models" / folder, config)
     init = jax.jit(fit.init)
     chunk = functools.partial(jax.jit(fit.chunk), data=train)
-    st, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(1)), chunk, p.chunks, f"model {method.name} ({p.name})",
+    st, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(1)), chunk, chunks, f"model {method.name} ({p.name})",
                           lambda m: {"loss": float(m["loss"])})
     run.close()
     return st.params, {"history": hist, "held_out": fit.evaluate(st.params, test),
@@ -217,6 +221,8 @@ def main(argv=None):
     ap.add_argument("--cost", default="final", help="planner costs, comma-separated: final (paper), min, sum")
     ap.add_argument("--candidates", type=int, default=None,
                     help="K candidate sequences per round (default: the preset's, the paper's 50)")
+    ap.add_argument("--model-chunks", type=int, default=None,
+                    help="the one-step models' training chunks (default: the preset's)")
     ap.add_argument("--rounds", type=int, default=None,
                     help="CEM / MPPI rounds of K candidates (default: the preset's; random shooting always 1)")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
@@ -252,10 +258,11 @@ def main(argv=None):
     for m in methods:
         if m not in manip_methods.ALL:
             ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.ALL)}")
-    for flag, v in (("--candidates", a.candidates), ("--rounds", a.rounds)):
+    for flag, v in (("--candidates", a.candidates), ("--rounds", a.rounds), ("--model-chunks", a.model_chunks)):
         if v is not None and v < 1:
             ap.error(f"{flag} must be a positive int, got {v}")
-    p = dataclasses.replace(p, candidates=a.candidates or p.candidates, iterations=a.rounds or p.iterations)
+    p = dataclasses.replace(p, candidates=a.candidates or p.candidates, iterations=a.rounds or p.iterations,
+                            model_chunks=a.model_chunks or p.model_chunks)
     for k in planners:
         try:
             PlannerConfig(kind=k, candidates=p.candidates)
@@ -306,7 +313,8 @@ def main(argv=None):
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost,
                                  "candidates": cfg.candidates, "rounds": cfg.iterations,
-                                 "budget_label": budget_label(cfg, PRESETS[p.name]), "success": float(ok.mean()),
+                                 "model_chunks": p.model_chunks or p.chunks,
+                                 "budget_label": budget_label(cfg, p, PRESETS[p.name]), "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
                                  "skills_mean": float(np.asarray(eps.skills_used)[ok].mean()) if ok.any() else None,
@@ -332,13 +340,17 @@ def main(argv=None):
     return write_table3(results, payload)
 
 
-def budget_label(cfg: PlannerConfig, preset: Preset) -> str:
-    """'' for the preset's planner budget, else ' K=200 x 8 rounds' (or ' K=200' for random shooting): set
-    apart in Table 3, so a row at another budget never replaces the preset's."""
+def budget_label(cfg: PlannerConfig, p: Preset, preset: Preset) -> str:
+    """'' for the preset's planner budget and model fit, else ' K=200 x 8 rounds' (' K=200' for random
+    shooting) and / or ' model 60 chunks': set apart in Table 3, so such a row never replaces the preset's."""
     rounds = 1 if cfg.kind == "random" else preset.iterations
-    if (cfg.candidates, cfg.iterations) == (preset.candidates, rounds):
-        return ""
-    return f" K={cfg.candidates}" + (f" x {cfg.iterations} rounds" if cfg.kind != "random" else "")
+    label = ""
+    if (cfg.candidates, cfg.iterations) != (preset.candidates, rounds):
+        label += f" K={cfg.candidates}" + (f" x {cfg.iterations} rounds" if cfg.kind != "random" else "")
+    chunks = p.model_chunks or p.chunks
+    if chunks != (preset.model_chunks or preset.chunks):
+        label += f" model {chunks} chunks"
+    return label
 
 
 def _tagged(table: dict) -> list:

@@ -68,17 +68,44 @@ def test_rerun_reuses_data_critics_and_models(smoke):
 def test_another_planner_budget_is_a_row_of_its_own(smoke):
     root, args, payload = smoke
     data = str(root / "out" / "Tabletop-O5" / "data")
-    again = T.main(args + ["--methods", "VFS", "--planners", "cem", "--candidates", "6", "--rounds", "3", "--data", data])
+    again = T.main(args + ["--methods", "VFS", "--planners", "cem", "--candidates", "6", "--rounds", "3",
+                           "--data", data])
     new = [r for r in again["rows"] if r.get("budget_label")]
     assert [(r["planner"], r["candidates"], r["rounds"], r["budget_label"]) for r in new] == [
         ("cem", 6, 3, " K=6 x 3 rounds")]
+    longer = T.main(args + ["--methods", "VFS", "--planners", "random", "--model-chunks", "3", "--data", data])
+    assert len(longer["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"]) == 3  # a fit of its own, not resumed
+    assert [r["budget_label"] for r in longer["rows"] if r.get("model_chunks") == 3] == [" model 3 chunks"]
+    assert len([d for d in (root / "out" / "Tabletop-O5" / "models").iterdir() if d.name.startswith("VFS-")]) == 2
     # the preset's rows stay (random shooting at K = 8 is not replaced by this call)
     assert [r for r in again["rows"] if r["planner"] == "random"] == payload["rows"]
-    assert "| VFS | cem K=6 x 3 rounds, cost final |" in (root / "res" / "table3.md").read_text()
+    md = (root / "res" / "table3.md").read_text()
+    assert "| VFS | cem K=6 x 3 rounds, cost final |" in md and "| VFS | random model 3 chunks, cost final |" in md
     preset = T.PRESETS["smoke"]
-    assert T.budget_label(T.PlannerConfig("random", candidates=8), preset) == ""
-    assert T.budget_label(T.PlannerConfig("mppi", candidates=8, iterations=2), preset) == ""
-    assert T.budget_label(T.PlannerConfig("random", candidates=20), preset) == " K=20"
+    label = lambda cfg, p=preset: T.budget_label(cfg, p, preset)
+    assert label(T.PlannerConfig("random", candidates=8)) == ""
+    assert label(T.PlannerConfig("mppi", candidates=8, iterations=2)) == ""
+    assert label(T.PlannerConfig("random", candidates=20)) == " K=20"
+    longer = T.dataclasses.replace(preset, model_chunks=5)
+    assert label(T.PlannerConfig("cem", candidates=8, iterations=2), longer) == " model 5 chunks"
+
+
+def test_the_failure_probe_reruns_the_evaluation(smoke, tmp_path):
+    from experiments import probe_manip_mpc as P
+
+    root, _, payload = smoke
+    res = P.main(["--preset", "smoke", "--task", "Tabletop-O5", "--planner", "random", "--cost", "final",
+                  "--out", str(root / "out"), "--data", str(root / "out" / "Tabletop-O5" / "data"),
+                  "--json", str(tmp_path / "f.json")])
+    row = [r for r in payload["rows"] if r["method"] == "VFS" and r["planner"] == "random"][0]
+    assert res["success"] == row["success"] and res["episodes"] == row["n"]  # the same episodes as Table 3's
+    assert len(res["failures"]) == round((1 - res["success"]) * res["episodes"])
+    assert sum(res["readings"].values()) == len(res["failures"])
+    for f in res["failures"]:
+        assert len(f["skills"]) == len(f["skills_ok"]) == len(f["dist_to_goal_z"]) == len(f["model_error"])
+        held, req = map(int, f["relations_held"].split("/"))
+        assert held < req  # a failure leaves a required relation unmet
+    assert json.loads((tmp_path / "f.json").read_text())["readings"] == res["readings"]
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):

@@ -46,6 +46,16 @@ def test_mpc_reaches_toy_goals_and_scan_matches_host_loop():
     assert eps.x.shape == (15, 6, 2)
 
 
+def test_on_step_sees_every_step_after_it():
+    start, goal, observe, reached, plan = _setup(3)
+    seen = []
+    eps = mpc.run(plan, MOVES, observe, step, reached, start, goal, jax.random.PRNGKey(0), budget=6,
+                  on_step=lambda t, states, info: seen.append((t, np.asarray(states))))
+    assert [t for t, _ in seen] == list(range(6))
+    np.testing.assert_allclose(seen[-1][1], np.asarray(eps.x[-1]))  # the states after the last step
+    np.testing.assert_allclose(seen[0][1], np.asarray(eps.x[1]))  # observe is the identity here
+
+
 def test_budget_is_checked():
     start, goal, observe, reached, plan = _setup(2)
     try:

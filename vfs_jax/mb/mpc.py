@@ -31,8 +31,9 @@ def _decide(plan, params, key, x, goal, valid, done):
     return jnp.where(done, -1, info.skill).astype(jnp.int32), info.cost
 
 
-def run(plan, params, observe, step, reached, states, goal, key, budget: int, progress=None) -> Episodes:
-    """The host MPC loop; `progress(t, done)` is called after each step (a tqdm update, say)."""
+def run(plan, params, observe, step, reached, states, goal, key, budget: int, progress=None, on_step=None) -> Episodes:
+    """The host MPC loop; `progress(t, done)` is called after each step (a tqdm update, say), and
+    `on_step(t, states, info)` with the states after it and the step's info (a diagnostic's hook)."""
     if not isinstance(budget, int) or budget < 1:
         raise ValueError(f"mpc.run: budget must be a positive int, got {budget!r}")
     done = np.asarray(reached(states))
@@ -42,7 +43,9 @@ def run(plan, params, observe, step, reached, states, goal, key, budget: int, pr
     for t in range(budget):
         x, valid = observe(states)
         skill, cost = _decide(plan, params, keys[t], x, goal, valid, jnp.asarray(done))
-        states, _ = step(states, skill)
+        states, info = step(states, skill)
+        if on_step is not None:
+            on_step(t, states, info)
         xs.append(np.asarray(x))
         sk.append(np.asarray(skill))
         costs.append(np.asarray(cost))
