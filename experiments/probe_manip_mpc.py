@@ -27,7 +27,7 @@ import envs.manip as manip
 from envs.manip import core, goals
 from envs.manip.cskill import CSkillStep
 from envs.manip.env import vector_values
-from experiments import manip_methods
+from experiments import manip_methods, runinfo
 from experiments import train_manip as T
 from experiments import train_manip_critics as TC
 from vfs_jax.data import shards as S
@@ -77,6 +77,7 @@ def failures(preset: str, task: str, planner: str, cost: str, out=None, data=Non
     end = last["states"]
     xy = jax.vmap(lambda s: core.object_pos(env.physics, s.data))(end)[:, :goals.N, :2]
     near = np.asarray(jax.vmap(goals.near_matrix)(xy, end.present))
+    r3 = lambda v: np.round(np.asarray(v, np.float64), 3).tolist()
     rows = []
     for i in np.flatnonzero(~np.asarray(eps.success)):
         ran = skills[:, i] >= 0
@@ -87,9 +88,8 @@ def failures(preset: str, task: str, planner: str, cost: str, out=None, data=Non
         rows.append({"episode": int(i), "kind": goals.GOAL_KINDS[kinds[i]], "reading": reading,
                      "relations_held": f"{int((req & near[i]).sum())}/{int(req.sum())}",
                      "skills": skills[ran, i].tolist(), "skills_ok": np.stack(ok_steps)[ran, i].astype(int).tolist(),
-                     "plan_cost": np.round(np.asarray(eps.cost)[ran, i], 3).tolist(),
-                     "dist_to_goal_z": np.round(dist[1:][ran, i], 3).tolist(),
-                     "model_error": np.round(pred_err[ran, i], 3).tolist(),
+                     "plan_cost": r3(np.asarray(eps.cost)[ran, i]),
+                     "dist_to_goal_z": r3(dist[1:][ran, i]), "model_error": r3(pred_err[ran, i]),
                      "goal_z_error": round(float(misread[i]), 3), "goal_stacked": bool(stacked[i])})
     readings = [r["reading"] for r in rows]
     return {"preset": p.name, "task": task, "planner": planner, "cost": cost, "episodes": int(len(kinds)),
@@ -117,7 +117,8 @@ def main(argv=None):
         print(json.dumps(r), file=sys.stderr)
     if a.json:
         pathlib.Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        pathlib.Path(a.json).write_text(json.dumps(res, indent=1))
+        command = " ".join(["python -m experiments.probe_manip_mpc", *(sys.argv[1:] if argv is None else argv)])
+        runinfo.write_json(a.json, {**runinfo.meta("mujoco"), "command": command, **res})
     return res
 
 

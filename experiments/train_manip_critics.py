@@ -112,7 +112,9 @@ def keypoint_errors(critics, params, data: Dataset, batch: int = 256) -> dict | 
     px = np.linalg.norm(pos - where[..., :2], axis=-1)[on] * (critics.image_size - 1) / 2
     return {"objects_present": int(on.sum()), "keypoint_px_mean": float(px.mean()),
             "keypoint_px_p95": float(np.percentile(px, 95)), "keypoint_px_over_2": float((px > 2).mean()),
-            "present_read_absent": float((logit[on] < 0).mean()), "absent_read_present": float((logit[~on] > 0).mean())}
+            "present_read_absent": float((logit[on] < 0).mean()),
+            # None where no object is off the table (O10 keeps all ten on it): a mean of nothing is not 0
+            "absent_read_present": float((logit[~on] > 0).mean()) if (~on).any() else None}
 
 
 def calibration_png(path, v_hat, t, title):

@@ -105,7 +105,8 @@ def test_the_failure_probe_reruns_the_evaluation(smoke, tmp_path):
         assert len(f["skills"]) == len(f["skills_ok"]) == len(f["dist_to_goal_z"]) == len(f["model_error"])
         held, req = map(int, f["relations_held"].split("/"))
         assert held < req  # a failure leaves a required relation unmet
-    assert json.loads((tmp_path / "f.json").read_text())["readings"] == res["readings"]
+    saved = json.loads((tmp_path / "f.json").read_text())
+    assert saved["readings"] == res["readings"] and saved["command"].startswith("python -m experiments.probe_manip_mpc")
 
 
 def test_bad_arguments_name_the_allowed_values(capsys):

@@ -68,6 +68,10 @@ def test_keypoint_errors_on_a_hand_case():
     np.testing.assert_allclose([k["keypoint_px_mean"], k["keypoint_px_over_2"]], [1.0, 0.0], atol=1e-5)
     assert k["present_read_absent"] == 0.5 and k["absent_read_present"] == 1.0
     assert T.keypoint_errors(dataclasses.replace(Fake(), head="dense"), None, data) is None
+    where[..., 2] = 1  # every object on the table (O10): nothing to read present the wrong way, and no NaN
+    full = T.keypoint_errors(Fake(), None, Dataset(jnp.zeros(4), jnp.zeros((4, 1)), jnp.zeros((4, 1)),
+                                                   jnp.asarray(where)), batch=3)
+    assert full["absent_read_present"] is None and full["present_read_absent"] == 1 / 3
 
 
 def test_chunks_override_lengthens_the_fit_and_its_decay(smoke):
