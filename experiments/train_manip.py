@@ -273,6 +273,7 @@ def main(argv=None):
     default = f"runs/manip/{p.name}/results" if p.name == "smoke" else f"results/manip/{p.name}"
     results = pathlib.Path(a.results or default)
     t0 = time.perf_counter()
+    meta = runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco")  # the commit that runs, not the one at the end
     rows, extra = [], {}
     for task in tasks:
         out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
@@ -331,7 +332,7 @@ def main(argv=None):
             if name == "VFS":
                 manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
         extra[task] = info
-    payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco"), "preset": p.name,
+    payload = {**meta, "preset": p.name,
                "skills_backend": backend,
                "reduced": p.name != "full", "command": " ".join(["python -m experiments.train_manip",
                                                                  *(sys.argv[1:] if argv is None else argv)]),
