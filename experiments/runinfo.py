@@ -1,5 +1,6 @@
 """Run metadata and JSON output shared by the experiment entry points."""
 
+import functools
 import importlib.metadata as md
 import json
 import os
@@ -11,8 +12,11 @@ import time
 import jax
 
 
+@functools.cache
 def commit() -> str:
-    """The code's git commit (`VFS_COMMIT` where the tree travelled without .git), "+dirty" if changed."""
+    """The code's git commit (`VFS_COMMIT` where the tree travelled without .git), "+dirty" if changed. Read
+    once, when this module is imported: a run that lasts hours records the commit it started on, not the one
+    the checkout moved to meanwhile (session 30's O10 table named a later commit)."""
     if os.environ.get("VFS_COMMIT"):
         return os.environ["VFS_COMMIT"]
     try:
@@ -77,3 +81,6 @@ def paper_table(name: str) -> dict:
     if name not in tables:
         raise KeyError(f"no table {name!r} in results/paper_tables.json; it has {sorted(tables)}")
     return tables[name]
+
+
+commit()  # at import: the code this process runs

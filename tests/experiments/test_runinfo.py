@@ -14,3 +14,10 @@ def test_meta_names_the_cpu_model_and_its_vector_width():
         name = m["cpu_model"].rsplit(" (", 1)[0]
         assert m["cpu_model"].endswith(("(avx512)", "(no avx512)")) and name in info.read_text()
     assert {"backend", "device_kind", "jax", "commit", "date", "versions"} <= set(m)
+
+
+def test_the_commit_is_the_one_the_process_started_on(monkeypatch):
+    """Read once at import: a later change of the checkout (or of VFS_COMMIT) does not relabel a run's output."""
+    first = runinfo.commit()
+    monkeypatch.setenv("VFS_COMMIT", "not-the-start")
+    assert runinfo.commit() == first and runinfo.meta()["commit"] == first
