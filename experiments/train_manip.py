@@ -2,7 +2,7 @@
 
     python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
         [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--data DIR] [--out DIR]
-        [--results DIR]
+        [--results DIR] [--candidates K] [--rounds N] [--model-chunks N]
 
 Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
 (or reuses them, `train_manip_critics`) and the VAE / CPC image encoders (100-d, issue 17), trains one
@@ -10,6 +10,7 @@ one-step model per method on the training shards
 (`vfs_jax.mb.model`, orbax checkpoints: rerun to resume), then evaluates MPC (`vfs_jax.mb.mpc`) on start
 scenes with semantic goals whose goal scenes the scripted solver reached (`envs.manip.solver`). Writes
 `<results>/table3.json` and `.md` (ours beside the paper's), a value-trace PNG and a t-SNE PNG of Z.
+A planner budget (K, CEM / MPPI rounds) or model fit other than the preset's gives rows labelled apart.
 """
 
 import os
