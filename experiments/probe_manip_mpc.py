@@ -3,12 +3,13 @@
     python -m experiments.probe_manip_mpc [--preset cpu] [--task Tabletop-O5] [--planner cem] [--cost sum]
         [--json FILE]
 
-Reloads the task's critics and VFS model as `train_manip` left them (run it first: nothing new is trained
-when both are done), reruns its evaluation (the same start scenes, goals and keys) and, for each failed
-episode, reports the goal kind, the required relations that hold at the end, the executed skills and
-whether each succeeded, the planner's best cost and the true ||Z - Z_g||^2 after each step, the model's
-one-step error, how far the critics' Z_g is from the closed-form values of the goal scene, and whether an
-object of the goal scene rests on another. Each failure gets one reading, the first that applies:
+Reloads the task's critics and VFS model as `train_manip` left them (run it first: nothing new is trained when
+both are done), reruns its evaluation (`train_manip.evaluate`: the same start scenes, goals and keys) and, for
+each failed episode, reports the goal kind, the required relations that hold at the end, the executed skills and
+whether each succeeded, the planner's best cost and the true ||Z - Z_g||^2 after each step, the model's one-step
+error, how far the critics' Z_g is from the closed-form values of the goal scene, and whether an object of the
+goal scene rests on another.
+Each failure gets one reading, the first that applies:
 `goal misread` (the critics' Z_g is > 1 from the goal scene's values), `skill failed` (an executed skill
 did not succeed), `reached in Z` (the end Z is within 0.05 of Z_g: the critics read the goal as met),
 else `stuck` (the planner found no sequence the model scores closer).
@@ -31,8 +32,6 @@ from experiments import manip_methods, runinfo
 from experiments import train_manip as T
 from experiments import train_manip_critics as TC
 from vfs_jax.data import shards as S
-from vfs_jax.mb import mpc
-from vfs_jax.mb.planners import PlannerConfig, make_plan
 
 MISREAD, REACHED_IN_Z = 1.0, 0.05
 
@@ -46,8 +45,7 @@ def failures(preset: str, task: str, planner: str, cost: str, out=None, data=Non
     step = CSkillStep(env)
     n = S.complete_shards(data)
     method = manip_methods.make("VFS", *fitted[:2], p.hidden, p.image_size, p.image_channels, p.image_hidden, None)
-    params, _ = T.train_model(p, method, task, data, out, n - max(1, n // 10), n,
-                              {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None})
+    params, _ = T.train_model(p, method, task, data, out, n - max(1, n // 10), n, T.critics_binding(fitted))
     horizon = (p.horizon or T.HORIZON)[task]
     starts, must, ends, kinds, _ = T.eval_tasks(env, step, p.episodes)
     observe = T.make_observe(env, method)
@@ -57,19 +55,14 @@ def failures(preset: str, task: str, planner: str, cost: str, out=None, data=Non
     misread = np.asarray(((goal_x - goal_exact) ** 2).sum(-1))
     stacked = np.asarray((jax.vmap(lambda s: core.bottom_z(env.physics, s.data))(ends_j)[:, :goals.N] > 0.01)
                          & ends_j.present).any(-1)
-    cfg = PlannerConfig(kind=planner, candidates=p.candidates, horizon=horizon, cost=cost,
-                        iterations=1 if planner == "random" else p.iterations)
-    plan = jax.jit(jax.vmap(make_plan(cfg, method.model, method.score), in_axes=(None, 0, 0, 0, 0)))
-    met = T.batched(env.goal_reached)
-    must_j = jnp.asarray(must)
     ok_steps, last = [], {}
 
     def on_step(t, states, info):
         ok_steps.append(np.asarray(info.success))
         last["states"] = states
 
-    eps = mpc.run(plan, params, observe, step, lambda s: met(s, must_j), jax.tree.map(jnp.asarray, starts), goal_x,
-                  jax.random.PRNGKey(5), 2 * horizon, on_step=on_step)
+    eps = T.evaluate(env, step, method, params, p.planner(planner, horizon, cost), jax.tree.map(jnp.asarray, starts),
+                     must, goal_x, jax.random.PRNGKey(T.EVAL_SEED), 2 * horizon, on_step=on_step)  # Table 3's episodes
     x, skills = np.asarray(eps.x), np.asarray(eps.skills)
     dist = ((x - np.asarray(goal_x)[None]) ** 2).sum(-1)  # [budget + 1, n]
     pred = jax.vmap(lambda xx, o: method.model(params, xx, o))(jnp.asarray(x[:-1]), jnp.maximum(jnp.asarray(skills), 0))

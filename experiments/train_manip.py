@@ -47,6 +47,7 @@ from vfs_jax.rl.evaluate import wilson
 from vfs_jax.run import Run, run_chunks, write_json
 
 HORIZON = {"Tabletop-O5": 7, "Tabletop-O10": 15}  # the paper's H
+EVAL_SEED = 5  # the MPC's key: every evaluation (and a probe rerunning one) draws the same
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +64,16 @@ class Preset:
     image_channels: tuple[int, ...] = (32, 64)
     image_hidden: int = 512
     image_size: int = 16  # the pooled image of Raw Image and of the VAE / CPC encoders
+
+    @property
+    def fit_chunks(self) -> int:
+        """The one-step models' training chunks."""
+        return self.model_chunks or self.chunks
+
+    def planner(self, kind: str, horizon: int, cost: str) -> PlannerConfig:
+        """The planner `kind` at this preset's budget (random shooting: one round of K)."""
+        return PlannerConfig(kind=kind, candidates=self.candidates, horizon=horizon, cost=cost,
+                             iterations=1 if kind == "random" else self.iterations)
 
 
 PRESETS = {
@@ -89,13 +100,19 @@ def transitions(method, folder, shards) -> Transitions:
     return Transitions(cat(xs), cat(os_), cat(xn))
 
 
+def critics_binding(fitted) -> dict:
+    """What binds a model over Z to the critics it read (`train_manip_critics.fit`'s result): their config and
+    last history entry, hashed into the model's folder name."""
+    return {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None}
+
+
 def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int, critics_run=None):
     """Train (or resume, or reload) the method's one-step model; `critics_run` (the VFS critics' or the VAE /
     CPC encoder's config and last history entry) binds the model to the representation it learned."""
     fit = ModelFit(p.model, method.model)
     train = transitions(method, data, range(n_train))
     test = transitions(method, data, range(n_train, n))
-    chunks = p.model_chunks or p.chunks
+    chunks = p.fit_chunks
     config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
               "net": repr(method.model), "chunks": chunks, "data": str(data), "train_shards": n_train,
               "critics": critics_run if method.name in manip_methods.READS_CRITICS else None}
@@ -188,10 +205,13 @@ def make_observe(env, method):
 
 
 def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, goal_x, key, budget, backend="c",
-             devices: int | None = None):
+             devices: int | None = None, on_step=None):
     """MPC over all episodes at once: the host loop over C MuJoCo skills, or (backend "mjx") the whole
     episode as one jitted `lax.scan` of plan, MJX skill, camera and critics (the accelerator path), its
-    episodes split over `devices` local devices (default all) where they divide evenly."""
+    episodes split over `devices` local devices (default all) where they divide evenly. `on_step(t, states,
+    info)` (host loop only) sees each step's states and skill info."""
+    if on_step is not None and backend == "mjx":
+        raise ValueError("evaluate: on_step needs the host loop (backend 'c'); the mjx episode is one compiled scan")
     plan = jax.vmap(make_plan(planner, method.model, method.score), in_axes=(None, 0, 0, 0, 0))
     met = batched(env.goal_reached)
     must_j = jnp.asarray(must)
@@ -208,7 +228,8 @@ def evaluate(env, step, method, params, planner: PlannerConfig, starts, must, go
     plan = jax.jit(plan)
     bar = tqdm(total=budget, desc=f"MPC {method.name} {planner.kind}", file=sys.stderr, leave=False)
     eps = mpc.run(plan, params, make_observe(env, method), step, lambda s: met(s, must_j), starts, jnp.asarray(goal_x),
-                  key, budget, progress=lambda t, done: bar.update(1) or bar.set_postfix(solved=f"{done.mean():.2f}"))
+                  key, budget, progress=lambda t, done: bar.update(1) or bar.set_postfix(solved=f"{done.mean():.2f}"),
+                  on_step=on_step)
     bar.close()
     return eps
 
@@ -274,7 +295,6 @@ def main(argv=None):
     default = f"runs/manip/{p.name}/results" if p.name == "smoke" else f"results/manip/{p.name}"
     results = pathlib.Path(a.results or default)
     t0 = time.perf_counter()
-    meta = runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco")  # the commit that runs, not the one at the end
     rows, extra = [], {}
     for task in tasks:
         out = pathlib.Path(a.out or f"runs/manip/{p.name}") / task
@@ -295,7 +315,7 @@ def main(argv=None):
         info = {"solver_reach": reach, "episodes": int(len(kinds)), "horizon": horizon, "budget": 2 * horizon,
                 "critics_held_out": crit["held_out"], "critics_bars_met": crit["bars_met"], "models": {}}
         for name in methods:
-            encoder, bound = None, {"config": fitted[5], "last": fitted[2][-1] if fitted[2] else None}
+            encoder, bound = None, critics_binding(fitted)
             if name in manip_methods.ENCODED:
                 encoder, einfo = train_encoder(p, name, task, data, out, n_train)
                 info.setdefault("encoders", {})[name] = einfo["history"]
@@ -308,14 +328,13 @@ def main(argv=None):
             best = None
             for cost in costs:
                 for k in planners:
-                    cfg = PlannerConfig(kind=k, candidates=p.candidates, horizon=horizon, cost=cost,
-                                        iterations=1 if k == "random" else p.iterations)
+                    cfg = p.planner(k, horizon, cost)
                     eps = evaluate(env, step, method, params, cfg, jax.tree.map(jnp.asarray, starts), must, goal_x,
-                                   jax.random.PRNGKey(5), 2 * horizon, backend, a.devices)
+                                   jax.random.PRNGKey(EVAL_SEED), 2 * horizon, backend, a.devices)
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost,
                                  "candidates": cfg.candidates, "rounds": cfg.iterations,
-                                 "model_chunks": p.model_chunks or p.chunks,
+                                 "model_chunks": p.fit_chunks,
                                  "budget_label": budget_label(cfg, p, PRESETS[p.name]), "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
@@ -333,7 +352,7 @@ def main(argv=None):
             if name == "VFS":
                 manip_figures.tsne(results / f"tsne_{task}.png", method, data, n - 1, task)
         extra[task] = info
-    payload = {**meta, "preset": p.name,
+    payload = {**runinfo.meta("flax", "optax", "orbax-checkpoint", "mujoco"), "preset": p.name,
                "skills_backend": backend,
                "reduced": p.name != "full", "command": " ".join(["python -m experiments.train_manip",
                                                                  *(sys.argv[1:] if argv is None else argv)]),
@@ -349,9 +368,8 @@ def budget_label(cfg: PlannerConfig, p: Preset, preset: Preset) -> str:
     label = ""
     if (cfg.candidates, cfg.iterations) != (preset.candidates, rounds):
         label += f" K={cfg.candidates}" + (f" x {cfg.iterations} rounds" if cfg.kind != "random" else "")
-    chunks = p.model_chunks or p.chunks
-    if chunks != (preset.model_chunks or preset.chunks):
-        label += f" model {chunks} chunks"
+    if p.fit_chunks != preset.fit_chunks:
+        label += f" model {p.fit_chunks} chunks"
     return label
 
 
