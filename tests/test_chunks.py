@@ -42,3 +42,34 @@ def test_chunk_sizes_resolve_and_fail_fast():
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="chunk size must be an int >= 0"):
             chunks.resolve(bad)
+
+
+def test_compacted_computes_only_the_masked_rows():
+    """`compacted` gives `vmap(fn)` on the masked rows and zeros elsewhere, in ceil(count / size) trips of its
+    loop (counted by a callback in `fn`), also under an outer vmap and with every row or no row masked."""
+    w = jax.random.normal(jax.random.PRNGKey(0), (3, 2))
+    x = {"a": jax.random.normal(jax.random.PRNGKey(1), (10, 3)), "b": jnp.arange(10.0)}
+    calls = []
+
+    def f(xi):
+        jax.debug.callback(lambda: calls.append(1))
+        return _f(w, xi)
+
+    full = jax.vmap(lambda xi: _f(w, xi))(x)
+    for mask in ([1, 0, 0, 1, 1, 0, 1, 0, 0, 1], [0] * 10, [1] * 10, [0, 0, 0, 0, 0, 0, 0, 0, 0, 1]):
+        m = jnp.asarray(mask, bool)
+        calls.clear()
+        got = jax.jit(lambda m, x: chunks.compacted(f, m, x, size=3))(m, x)
+        jax.effects_barrier()
+        assert len(calls) == -(-sum(mask) // 3)  # one callback per trip (the vmap over a chunk calls it once)
+        want = jax.tree.map(lambda v: jnp.where(m.reshape((-1,) + (1,) * (v.ndim - 1)), v, 0), full)
+        chex.assert_trees_all_close(got, want, rtol=1e-6, atol=1e-7)
+    ms = jnp.asarray([[1, 0, 0, 1, 1, 0, 1, 0, 0, 1], [0] * 9 + [1]], bool)  # an outer axis: runs with own masks
+    xs = jax.tree.map(lambda v: jnp.stack([v, 2 * v]), x)
+    got = jax.jit(jax.vmap(lambda m, x: chunks.compacted(lambda xi: _f(w, xi), m, x, size=4)))(ms, xs)
+    want = jax.vmap(lambda m, x: jax.tree.map(lambda v: jnp.where(m.reshape((-1,) + (1,) * (v.ndim - 1)), v, 0),
+                                              jax.vmap(lambda xi: _f(w, xi))(x)))(ms, xs)
+    chex.assert_trees_all_close(got, want, rtol=1e-6, atol=1e-7)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="compacted: size must be an int >= 1"):
+            chunks.compacted(f, ms[0], x, size=bad)

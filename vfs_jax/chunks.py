@@ -8,12 +8,16 @@ of 8 at batch 1024. In the whole SMDP step the chunk size moved the rate less th
 a `while_loop` under `vmap` stops per item), only the order of the work changes. On an accelerator a
 wide batch is what it wants, so the default chunk size there is 0: plain `vmap`.
 
+`compacted(fn, mask, *args, size=)` computes `fn` only on the rows of a batch where `mask` holds (the others
+are zeros), `size` rows per trip of a `while_loop`: the cost follows the number of rows that need the work.
+
 `chunked(fn, size)` returns a function of one item; under `jax.vmap` (any nesting: the outer axes ride
 along inside each chunk) its batching rule maps over the batched axis in chunks of `size`. It has no
 reverse-mode gradient (`jax.custom_batching.custom_vmap`): use it on inference paths only.
 """
 
 import jax
+import jax.numpy as jnp
 
 CPU_SIZE = 16  # docs/BENCHMARKS.md, session 20: sizes 8-64 within the noise of one another in the whole step
 
@@ -62,3 +66,32 @@ def chunked(fn, size: int | None = None):
         return one(*leaves)
 
     return call
+
+
+def compacted(fn, mask, *args, size: int):
+    """`vmap(fn)(*args)` on the rows where `mask` (bool[n]) holds, zeros elsewhere, computed `size` rows at a
+    time in a `while_loop` whose trip count is the number of masked chunks: work skipped for the rows that do
+    not need it (e.g. the GoTo maps of the executions that run no learned skill). Under an outer `vmap` the
+    loop runs the most trips any batch member needs. The masked rows equal `vmap(fn)`'s row by row (the same
+    function per row; only the batch width of the work changes). Inference only (no gradient through the loop)."""
+    n = mask.shape[0]
+    if isinstance(size, bool) or int(size) != size or size < 1:
+        raise ValueError(f"compacted: size must be an int >= 1, got {size!r}")
+    size = min(int(size), n)
+    pad = (-n) % size
+    order = jnp.concatenate([jnp.argsort(~mask, stable=True), jnp.full(pad, n, jnp.int32)]).astype(jnp.int32)
+    trips = (mask.sum() + size - 1) // size
+    one = jax.tree.map(lambda x: x[:size], args)
+    shapes = jax.eval_shape(lambda a: jax.vmap(fn)(*a), one)
+    out = jax.tree.map(lambda s: jnp.zeros((n + 1,) + s.shape[1:], s.dtype), shapes)  # row n: a sink
+
+    def body(carry):
+        i, out = carry
+        idx = jax.lax.dynamic_slice_in_dim(order, i * size, size)
+        take = jnp.minimum(idx, n - 1)
+        part = jax.vmap(fn)(*jax.tree.map(lambda x: x[take], args))
+        rows = jnp.where((idx < n) & mask[take], idx, n)  # unmasked rows of the last chunk go to the sink
+        return i + 1, jax.tree.map(lambda o, p: o.at[rows].set(p), out, part)
+
+    _, out = jax.lax.while_loop(lambda c: c[0] < trips, body, (jnp.int32(0), out))
+    return jax.tree.map(lambda o: o[:n], out)

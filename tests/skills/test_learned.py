@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -201,3 +202,33 @@ def test_fast_goto_maps_equal_the_module_path():
             clear = gap[..., -1] - gap[..., -2] > 1.0  # poses without a near-tie (beta * log: 1.0 is ~1% in Q)
             assert clear.mean() > 0.2
             np.testing.assert_array_equal(np.asarray(a).argmax(-1)[clear], np.asarray(b).argmax(-1)[clear])
+
+
+@pytest.mark.parametrize("task", ["KeyCorridorGoal-S3R3", "MultiRoom-N4-S5"])
+def test_batch_execution_equals_vmapped_executions(task):
+    """`execute_batch` (the learned GoTo maps only where a learned skill runs, `LearnedPolicy.compact`) equals
+    `execute` vmapped over the batch, field by field, for compaction off and on, under an outer vmap (the
+    DDQN's runs) too, with given, learned, disallowed and out-of-range skills in the batch."""
+    from vfs_jax.skills.executor import execute_batch
+
+    n = 24
+    env = M.make(task)
+    states = filled(StartSampler((task,), walkers=8, pool_size=n, size=env.width), jax.random.PRNGKey(6)).pool
+    net = SkillNet(goto_ids(LIB))
+    params = net.init(jax.random.PRNGKey(2))
+    skills = jax.random.randint(jax.random.PRNGKey(3), (n,), -1, len(LIB) + 1)
+    allowed = jax.random.uniform(jax.random.PRNGKey(4), (n,)) > 0.15
+    ref_pol = LearnedPolicy(LIB, net, params, compact=0)
+    want = jax.jit(jax.vmap(lambda s, o, ok: execute(env, s, o, ref_pol, LIB, allowed=ok)))(states, skills, allowed)
+    learned_ran = np.asarray(want.ran) & np.isin(np.asarray(skills), net.skills)
+    assert learned_ran.any() and (np.asarray(want.ran) & ~learned_ran).any() and not np.asarray(want.ran).all()
+    for compact in (0, 5, 8):
+        pol = LearnedPolicy(LIB, net, params, compact=compact)
+        got = jax.jit(lambda s, o, ok, pol=pol: execute_batch(env, s, o, pol, LIB, ok))(states, skills, allowed)
+        chex.assert_trees_all_equal(got, want)
+    pol = LearnedPolicy(LIB, net, params, compact=5)
+    two = lambda t: jax.tree.map(lambda x: x.reshape((2, n // 2) + x.shape[1:]), t)
+    got = jax.jit(jax.vmap(lambda s, o, ok: execute_batch(env, s, o, pol, LIB, ok)))(*two((states, skills, allowed)))
+    chex.assert_trees_all_equal(got, two(want))
+    with pytest.raises(ValueError, match="execute_batch: mode"):
+        execute_batch(env, states, skills, pol, LIB, mode="for")

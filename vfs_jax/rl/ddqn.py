@@ -35,7 +35,7 @@ from envs.maze.autoreset import AutoReset, AutoResetState
 from vfs_jax import checks, shard
 from vfs_jax.rl import explore, guard, replay
 from vfs_jax.rl.explore import eps_greedy  # noqa: F401  (re-exported: evaluate and tests import it here)
-from vfs_jax.skills.executor import execute
+from vfs_jax.skills.executor import execute_batch
 from vfs_jax.vfs import skill_obs
 
 DISCOUNTS = ("per_step", "per_decision")
@@ -284,7 +284,7 @@ class Trainer:
         return self.qnet.apply(params, z), z
 
     def execute_batch(self, states, skills, z=None):
-        """One skill per env of the batch (`vfs_jax.skills.execute`, vmapped). With `critic_gate`, a skill
+        """One skill per env of the batch (`vfs_jax.skills.execute_batch`). With `critic_gate`, a skill
         whose value in `z` (the batch's Z, [n, k]) is at or below its `gate_lo` does not start: the high
         level's own reading of its learned critics, in place of the oracle initiation given skills have."""
         if self.cfg.critic_gate:
@@ -293,8 +293,7 @@ class Trainer:
             allowed = jnp.take_along_axis(self._above_gate(z), skills[:, None], axis=1)[:, 0]
         else:
             allowed = jnp.ones(skills.shape, bool)
-        return jax.vmap(lambda s, o, ok: execute(self.env, s, o, self.policy, self.library, allowed=ok))(
-            states, skills, allowed)
+        return execute_batch(self.env, states, skills, self.policy, self.library, allowed)
 
     def init(self, key, hp: HParams) -> TrainState:
         k_net, k_env, key = jax.random.split(key, 3)

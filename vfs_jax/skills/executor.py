@@ -77,24 +77,14 @@ def _check_id(skill, k: int):
         raise ValueError(f"execute: skill id must be in [0, {k}) for a library of {k} skills, got {int(s)}")
 
 
-def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while",
-            trace: bool = False, allowed=True):
-    """Run skill id `skill` from `state` with `policy`. `mode`: "while" (a `while_loop`) or "scan" (a
-    masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster.
-    `allowed` (bool, may be traced) is the caller's own initiation on top of the policy's: False makes the
-    skill a one-step no-op (e.g. a learned skill its learned critic reads as not runnable).
-    `trace=True` (scan mode) also returns the per-step record [tau]: `alive` (the step was taken),
-    `pos`, `dir` before it, `action`, `pos2`, `dir2` and `success` after it."""
-    if mode not in MODES:
-        raise ValueError(f"execute: mode must be one of {MODES}, got {mode!r}")
-    if trace and mode != "scan":
-        raise ValueError("execute: trace=True needs mode='scan' (a while_loop keeps no per-step record)")
+def _start(state: State, skill, policy: Policy, library: tuple[Skill, ...], allowed=True):
+    """What an execution needs before its first step: the clipped id, its kind / object / tau, whether it
+    already succeeded, and whether it runs (`execute`'s rules; shared by `execute` and `execute_batch`)."""
     k = len(library)
     gated = np.asarray(policy.gated, bool)
     if gated.shape != (k,):
         raise ValueError(f"execute: policy.gated must have one entry per skill ({k}), got {gated.shape}")
     _check_id(skill, k)
-    skill_in = skill
     skill = jnp.asarray(skill, jnp.int32)
     valid = (skill >= 0) & (skill < k)
     sid = jnp.clip(skill, 0, k - 1)
@@ -108,9 +98,47 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
     else:
         may = learned_may
     runs = valid & present(state, obj) & may & jnp.asarray(allowed, bool)
+    return {"valid": valid, "sid": sid, "kind": kind, "obj": obj, "tau": tau, "already": already, "runs": runs}
+
+
+def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...], mode: str = "while",
+            trace: bool = False, allowed=True):
+    """Run skill id `skill` from `state` with `policy`. `mode`: "while" (a `while_loop`) or "scan" (a
+    masked `scan` of tau steps); both give identical results, `bench_skills` measures which is faster.
+    `allowed` (bool, may be traced) is the caller's own initiation on top of the policy's: False makes the
+    skill a one-step no-op (e.g. a learned skill its learned critic reads as not runnable).
+    `trace=True` (scan mode) also returns the per-step record [tau]: `alive` (the step was taken),
+    `pos`, `dir` before it, `action`, `pos2`, `dir2` and `success` after it."""
+    if mode not in MODES:
+        raise ValueError(f"execute: mode must be one of {MODES}, got {mode!r}")
+    if trace and mode != "scan":
+        raise ValueError("execute: trace=True needs mode='scan' (a while_loop keeps no per-step record)")
+    st = _start(state, skill, policy, library, allowed)
     # a concrete id reaches the policy as a Python int, so a mixed policy traces only that skill's branch
-    psid = int(skill_in) if isinstance(skill_in, (int, np.integer)) else sid
-    ctx = policy.begin(state, psid)
+    psid = int(skill) if isinstance(skill, (int, np.integer)) else st["sid"]
+    return _walk(env, state, st, policy.begin(state, psid), policy, psid, library, mode, trace)
+
+
+def execute_batch(env, states: State, skills, policy: Policy, library: tuple[Skill, ...], allowed=None,
+                  mode: str = "while") -> SkillResult:
+    """`execute` of one skill per state of a batch (`states` [n, ...], `skills` int[n], `allowed` bool[n] or
+    None), equal to vmapping `execute`. A policy with `begin_batch(states, skills, runs)` prepares the whole
+    batch at once, so it can skip the work of executions that do not need it (a learned policy computes its
+    GoTo maps only for the states that run a learned skill; `LearnedPolicy.compact`)."""
+    if mode not in MODES:
+        raise ValueError(f"execute_batch: mode must be one of {MODES}, got {mode!r}")
+    skills = jnp.asarray(skills, jnp.int32)
+    allowed = jnp.ones(skills.shape, bool) if allowed is None else jnp.asarray(allowed, bool)
+    if not hasattr(policy, "begin_batch"):
+        return jax.vmap(lambda s, o, ok: execute(env, s, o, policy, library, mode, allowed=ok))(states, skills, allowed)
+    st = jax.vmap(lambda s, o, ok: _start(s, o, policy, library, ok))(states, skills, allowed)
+    ctx = policy.begin_batch(states, st["sid"], st["runs"])
+    return jax.vmap(lambda s, t, c: _walk(env, s, t, c, policy, t["sid"], library, mode, False))(states, st, ctx)
+
+
+def _walk(env, state: State, st: dict, ctx, policy: Policy, psid, library, mode: str, trace: bool):
+    """Step the skill prepared by `_start` (with the policy's context `ctx`) until it ends."""
+    kind, obj, tau, runs = st["kind"], st["obj"], st["tau"], st["runs"]
     zero = jnp.zeros((), jnp.int32)
 
     def step(c):
@@ -126,7 +154,7 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
         _, t, succ, _, term, trunc = c
         return (t == 0) | (runs & (t < tau) & ~succ & ~term & ~trunc)
 
-    init = (state, zero, already, jnp.float32(0), jnp.bool_(False), jnp.bool_(False))
+    init = (state, zero, st["already"], jnp.float32(0), jnp.bool_(False), jnp.bool_(False))
     if mode == "while":
         out = jax.lax.while_loop(more, body, init)
     else:
@@ -137,8 +165,9 @@ def execute(env, state: State, skill, policy: Policy, library: tuple[Skill, ...]
                    "pos2": new[0].agent_pos, "dir2": new[0].agent_dir, "success": new[2]} if trace else None
             return jax.tree.map(lambda n, o: jnp.where(alive, n, o), new, c), rec
 
-        out, rec = jax.lax.scan(scan_body, init, None, length=int(p["tau"].max()))
+        tau_max = int(oracle.library_arrays(library)["tau"].max())
+        out, rec = jax.lax.scan(scan_body, init, None, length=tau_max)
     s, t, succ, rew, term, trunc = out
-    res = SkillResult(state=s, steps=t, success=succ & valid, reward=rew, terminated=term, truncated=trunc,
+    res = SkillResult(state=s, steps=t, success=succ & st["valid"], reward=rew, terminated=term, truncated=trunc,
                       ran=runs)
     return (res, rec) if trace else res

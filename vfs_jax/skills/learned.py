@@ -15,13 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.maze import constants as C
-from vfs_jax.chunks import chunked
+from vfs_jax.chunks import chunked, compacted, resolve
 from vfs_jax.nets import NAV_ACTIONS, PoseMaps, agent_pose, blank_agent, pose_hidden, pose_out, value_iteration
 from vfs_jax.skills import oracle
 from vfs_jax.skills.library import Skill
 from vfs_jax.vfs import SkillObs, skill_obs
 
 _NAV = jnp.asarray(NAV_ACTIONS, jnp.int32)
+COMPACT = 8  # `LearnedPolicy.compact` on the CPU (docs/BENCHMARKS.md, session 31)
 
 
 def goto_ids(library: tuple[Skill, ...]) -> tuple[int, ...]:
@@ -112,16 +113,21 @@ class LearnedPolicy:
     params: object = None  # the SkillNet params (a pytree; pass as a jit argument through `with_params`)
     # `begin`'s map under vmap, this many states at a time (`vfs_jax.chunks`; None: the backend's default)
     chunk: int | None = None
+    # `begin_batch`: the GoTo maps of only the executions that run a learned skill, this many at a time
+    # (`vfs_jax.chunks.compacted`); 0: every state's map in one vmap; None: COMPACT on the CPU, 0 elsewhere
+    compact: int | None = None
+
+    def _key(self):
+        return (self.library, self.net, self.chunk, self.compact)
 
     def __hash__(self):
-        return hash((self.library, self.net, self.chunk))
+        return hash(self._key())
 
     def __eq__(self, other):
-        return isinstance(other, LearnedPolicy) and ((self.library, self.net, self.chunk)
-                                                     == (other.library, other.net, other.chunk))
+        return isinstance(other, LearnedPolicy) and self._key() == other._key()
 
     def with_params(self, params) -> "LearnedPolicy":
-        return LearnedPolicy(self.library, self.net, params, self.chunk)
+        return LearnedPolicy(self.library, self.net, params, self.chunk, self.compact)
 
     @property
     def gated(self) -> tuple[bool, ...]:
@@ -155,6 +161,20 @@ class LearnedPolicy:
             slot = jnp.maximum(self._slot(skill), 0) if static is None else static
             logits = lambda p, o, i: self.net.maps(p, o.image, o.carrying, i, fast=True)["logits"]
             ctx["logits"] = chunked(logits, self.chunk)(self.params, obs, slot)
+        return ctx
+
+    def begin_batch(self, states, skills, runs):
+        """`begin` for a batch (`executor.execute_batch`): skill ids int[n] (in range), `runs` bool[n] (the
+        execution starts). With `compact` > 0 the GoTo map, most of a learned execution's cost, is computed
+        only where a learned skill runs (elsewhere `act` never reads it); the oracle's layers for every state."""
+        size = resolve(self.compact) if self.compact is not None else (COMPACT if jax.default_backend() == "cpu"
+                                                                        else 0)
+        if size == 0:
+            return jax.vmap(self.begin)(states, skills)
+        ctx = {"layers": jax.vmap(oracle.OraclePolicy(self.library).begin)(states, skills)}
+        slot = self._slot(skills)
+        logits = lambda o, i: self.net.maps(self.params, o.image, o.carrying, i, fast=True)["logits"]
+        ctx["logits"] = compacted(logits, runs & (slot >= 0), skill_obs(states), jnp.maximum(slot, 0), size=size)
         return ctx
 
     def act(self, ctx, state, skill):
