@@ -25,7 +25,8 @@
 # PART s31 (issues 13, 17): over the cpu-preset skills carried to the device (carry [".whl", "runs/skills/cpu"]):
 #   train_maze --preset full on KC7 (its Table 1 row and Table 2), then the AE baseline at the full preset (its
 #   encoder trained first: train_repr --method ae --preset full) on MR2, MR4 and KC7; checkpoints in runs/gpu_*
-#   on the machine, so a second call on a warm machine resumes where the first stopped
+#   on the machine, so a second call on a warm machine resumes where the first stopped (KC7_S=0 skips the first
+#   step; AE_TASKS=<comma list> replaces the AE tasks)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
@@ -90,10 +91,10 @@ case $part in
     fi ;;
   s31)
     sk=${SKILLS:-runs/skills/cpu}
-    step "${KC7_S:-230}" experiments.train_maze --preset full --skills "$sk" --tasks KeyCorridorGoal-S6R3 \
+    [ "${KC7_S:-230}" = 0 ] || step "${KC7_S:-230}" experiments.train_maze --preset full --skills "$sk" --tasks KeyCorridorGoal-S6R3 \
       --out runs/gpu_kc7 --results "$out/maze_full_kc7"
     step "${AE_S:-330}" experiments.train_maze --preset full --repr ae --skills "$sk" \
-      --tasks MultiRoom-N2-S4,MultiRoom-N4-S5,KeyCorridorGoal-S6R3 --out runs/gpu_ae --results "$out/maze_ae_full" ;;
+      --tasks "${AE_TASKS:-MultiRoom-N2-S4,MultiRoom-N4-S5,KeyCorridorGoal-S6R3}" --out runs/gpu_ae --results "$out/maze_ae_full" ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \
