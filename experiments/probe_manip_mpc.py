@@ -46,7 +46,7 @@ def failures(preset: str, task: str, planner: str, cost: str, out=None, data=Non
     n = S.complete_shards(data)
     method = manip_methods.make("VFS", *fitted[:2], p.hidden, p.image_size, p.image_channels, p.image_hidden, None)
     params, _ = T.train_model(p, method, task, data, out, n - max(1, n // 10), n, T.critics_binding(fitted))
-    horizon = (p.horizon or T.HORIZON)[task]
+    horizon = p.task_horizon(task)
     starts, must, ends, kinds, _ = T.eval_tasks(env, step, p.episodes)
     observe = T.make_observe(env, method)
     ends_j = jax.tree.map(jnp.asarray, ends)

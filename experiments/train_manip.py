@@ -2,7 +2,7 @@
 
     python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
         [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--data DIR] [--out DIR]
-        [--results DIR] [--candidates K] [--rounds N] [--model-chunks N]
+        [--results DIR] [--candidates K] [--rounds N] [--model-chunks N] [--unroll K]
 
 Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
 (or reuses them, `train_manip_critics`) and the VAE / CPC image encoders (100-d, issue 17), trains one
@@ -39,7 +39,7 @@ from experiments import train_manip_critics as TC
 from vfs_jax import shard
 from vfs_jax.data import shards as S
 from vfs_jax.mb import mpc
-from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions
+from vfs_jax.mb.model import ModelConfig, ModelFit, Transitions, windows
 from vfs_jax.mb.planners import COSTS, PlannerConfig, make_plan
 from vfs_jax.repr.fit import OfflineConfig, OfflineFit
 from vfs_jax.repr.image_baselines import ImageBaseline
@@ -65,6 +65,10 @@ class Preset:
     image_hidden: int = 512
     image_size: int = 16  # the pooled image of Raw Image and of the VAE / CPC encoders
 
+    def task_horizon(self, task: str) -> int:
+        """The planner's H on `task` (the paper's unless the preset names its own)."""
+        return (self.horizon or HORIZON)[task]
+
     @property
     def fit_chunks(self) -> int:
         """The one-step models' training chunks."""
@@ -84,20 +88,28 @@ PRESETS = {
 }
 
 
-def transitions(method, folder, shards) -> Transitions:
-    """The method's (x, o, x') over the chained trajectories of `shards`."""
-    xs, os_, xn = [], [], []
+def trajectories(method, folder, shards) -> tuple[np.ndarray, np.ndarray]:
+    """The method's x [b, L + 1, ...] and the skills o [b, L] of the chained trajectories of `shards`."""
+    xs, os_ = [], []
     for i in shards:
         sh = S.read_shard(S.shard_path(folder, i))
         b, l1 = sh["rgb"].shape[:2]
         flat = lambda k: sh[k].reshape(b * l1, *sh[k].shape[2:])
         x = manip_methods.features_in_batches(method, flat("rgb"), flat("depth"), flat("state"))
-        x = x.reshape(b, l1, *x.shape[1:])
-        xs.append(x[:, :-1].reshape(-1, *x.shape[2:]))
-        xn.append(x[:, 1:].reshape(-1, *x.shape[2:]))
-        os_.append(sh["skill"].reshape(-1).astype(np.int32))
-    cat = lambda v: jnp.asarray(np.concatenate(v))
-    return Transitions(cat(xs), cat(os_), cat(xn))
+        xs.append(x.reshape(b, l1, *x.shape[1:]))
+        os_.append(sh["skill"].reshape(b, l1 - 1).astype(np.int32))
+    return np.concatenate(xs), np.concatenate(os_)
+
+
+def pairs(x, o) -> Transitions:
+    """The (x, o, x') of every step of trajectories x [b, L + 1, ...], o [b, L]."""
+    flat = lambda v: jnp.asarray(v.reshape(-1, *x.shape[2:]))
+    return Transitions(flat(x[:, :-1]), jnp.asarray(o.reshape(-1)), flat(x[:, 1:]))
+
+
+def transitions(method, folder, shards) -> Transitions:
+    """The method's (x, o, x') over the chained trajectories of `shards`."""
+    return pairs(*trajectories(method, folder, shards))
 
 
 def critics_binding(fitted) -> dict:
@@ -108,12 +120,22 @@ def critics_binding(fitted) -> dict:
 
 def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: int, n: int, critics_run=None):
     """Train (or resume, or reload) the method's one-step model; `critics_run` (the VFS critics' or the VAE /
-    CPC encoder's config and last history entry) binds the model to the representation it learned."""
+    CPC encoder's config and last history entry) binds the model to the representation it learned. With
+    `ModelConfig.unroll` k > 1 the model fits its own k-step rollouts (`model.Windows`). Held out: the one-step
+    error and the error of the rollout over the task's planning horizon, step by step."""
     fit = ModelFit(p.model, method.model)
-    train = transitions(method, data, range(n_train))
-    test = transitions(method, data, range(n_train, n))
+    k = p.model.unroll
+    train_traj = trajectories(method, data, range(n_train))
+    train = pairs(*train_traj) if k == 1 else windows(*train_traj, k)
+    n_transitions = int(np.prod(train_traj[1].shape))
+    del train_traj
+    test_traj = trajectories(method, data, range(n_train, n))
+    test = pairs(*test_traj)
     chunks = p.fit_chunks
-    config = {"preset": p.name, "task": task, "method": method.name, "model": dataclasses.asdict(p.model),
+    model_cfg = dataclasses.asdict(p.model)
+    if model_cfg["unroll"] == 1:  # the folders written before the option keep resuming
+        del model_cfg["unroll"]
+    config = {"preset": p.name, "task": task, "method": method.name, "model": model_cfg,
               "net": repr(method.model), "chunks": chunks, "data": str(data), "train_shards": n_train,
               "critics": critics_run if method.name in manip_methods.READS_CRITICS else None}
     if method.name in manip_methods.ENCODED:
@@ -125,14 +147,18 @@ def train_model(p: Preset, method, task: str, data, out: pathlib.Path, n_train: 
         folder += "-" + hashlib.sha1(tag).hexdigest()[:8]
     if chunks != p.chunks:  # a longer (or shorter) fit is a run of its own beside the encoders' length
         folder += f"-c{chunks}"
+    if k != 1:
+        folder += f"-u{k}"
     run = Run(out / "models" / folder, config)
     init = jax.jit(fit.init)
     chunk = functools.partial(jax.jit(fit.chunk), data=train)
     st, hist = run_chunks(run, lambda: init(jax.random.PRNGKey(1)), chunk, chunks, f"model {method.name} ({p.name})",
                           lambda m: {"loss": float(m["loss"])})
     run.close()
-    return st.params, {"history": hist, "held_out": fit.evaluate(st.params, test),
-                       "train_transitions": int(train.o.shape[0])}
+    h = min(p.task_horizon(task), test_traj[1].shape[1])
+    held = {**fit.evaluate(st.params, test), **fit.evaluate_rollout(st.params, windows(*test_traj, h))}
+    return st.params, {"history": hist, "held_out": held, "train_transitions": n_transitions,
+                       "unroll": k}
 
 
 @functools.lru_cache(maxsize=1)
@@ -245,6 +271,8 @@ def main(argv=None):
                     help="K candidate sequences per round (default: the preset's, the paper's 50)")
     ap.add_argument("--model-chunks", type=int, default=None,
                     help="the one-step models' training chunks (default: the preset's)")
+    ap.add_argument("--unroll", type=int, default=None,
+                    help="fit the models on their own k-skill rollouts (default 1: the paper's one-step loss)")
     ap.add_argument("--rounds", type=int, default=None,
                     help="CEM / MPPI rounds of K candidates (default: the preset's; random shooting always 1)")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
@@ -280,11 +308,13 @@ def main(argv=None):
     for m in methods:
         if m not in manip_methods.ALL:
             ap.error(f"--methods: unknown method {m!r}; allowed: {', '.join(manip_methods.ALL)}")
-    for flag, v in (("--candidates", a.candidates), ("--rounds", a.rounds), ("--model-chunks", a.model_chunks)):
+    for flag, v in (("--candidates", a.candidates), ("--rounds", a.rounds), ("--model-chunks", a.model_chunks),
+                    ("--unroll", a.unroll)):
         if v is not None and v < 1:
             ap.error(f"{flag} must be a positive int, got {v}")
     p = dataclasses.replace(p, candidates=a.candidates or p.candidates, iterations=a.rounds or p.iterations,
-                            model_chunks=a.model_chunks or p.model_chunks)
+                            model_chunks=a.model_chunks or p.model_chunks,
+                            model=dataclasses.replace(p.model, unroll=a.unroll or p.model.unroll))
     for k in planners:
         try:
             PlannerConfig(kind=k, candidates=p.candidates)
@@ -310,7 +340,7 @@ def main(argv=None):
         step = CSkillStep(env) if backend == "c" else batched(env.step)
         n = S.complete_shards(data)
         n_train = n - max(1, n // 10)
-        horizon = (p.horizon or HORIZON)[task]
+        horizon = p.task_horizon(task)
         starts, must, ends, kinds, reach = eval_tasks(env, step, p.episodes)
         info = {"solver_reach": reach, "episodes": int(len(kinds)), "horizon": horizon, "budget": 2 * horizon,
                 "critics_held_out": crit["held_out"], "critics_bars_met": crit["bars_met"], "models": {}}
@@ -334,7 +364,7 @@ def main(argv=None):
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost,
                                  "candidates": cfg.candidates, "rounds": cfg.iterations,
-                                 "model_chunks": p.fit_chunks,
+                                 "model_chunks": p.fit_chunks, "unroll": p.model.unroll,
                                  "budget_label": budget_label(cfg, p, PRESETS[p.name]), "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
@@ -363,13 +393,16 @@ def main(argv=None):
 
 def budget_label(cfg: PlannerConfig, p: Preset, preset: Preset) -> str:
     """'' for the preset's planner budget and model fit, else ' K=200 x 8 rounds' (' K=200' for random
-    shooting) and / or ' model 60 chunks': set apart in Table 3, so such a row never replaces the preset's."""
+    shooting) and / or ' model 60 chunks' / ' unroll 4': set apart in Table 3, so such a row never replaces the
+    preset's."""
     rounds = 1 if cfg.kind == "random" else preset.iterations
     label = ""
     if (cfg.candidates, cfg.iterations) != (preset.candidates, rounds):
         label += f" K={cfg.candidates}" + (f" x {cfg.iterations} rounds" if cfg.kind != "random" else "")
     if p.fit_chunks != preset.fit_chunks:
         label += f" model {p.fit_chunks} chunks"
+    if p.model.unroll != preset.model.unroll:
+        label += f" unroll {p.model.unroll}"
     return label
 
 

@@ -88,6 +88,18 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     assert label(T.PlannerConfig("random", candidates=20)) == " K=20"
     longer = T.dataclasses.replace(preset, model_chunks=5)
     assert label(T.PlannerConfig("cem", candidates=8, iterations=2), longer) == " model 5 chunks"
+    # a model fitted on its own 2-skill rollouts (--unroll): a folder and a row of its own, the held-out rollout
+    # error reported per step of the planning horizon for it and for the one-step fit
+    unrolled = T.main(args + ["--methods", "VFS", "--planners", "random", "--unroll", "2", "--data", data])
+    m = unrolled["tasks"]["Tabletop-O5"]["models"]["VFS"]
+    assert m["unroll"] == 2 and len(m["history"]) == preset.fit_chunks
+    horizon = unrolled["tasks"]["Tabletop-O5"]["horizon"]
+    assert len(m["held_out"]["rollout_mse"]) == horizon and all(v >= 0 for v in m["held_out"]["rollout_mse"])
+    assert len(payload["tasks"]["Tabletop-O5"]["models"]["VFS"]["held_out"]["rollout_mse"]) == horizon
+    assert [r["budget_label"] for r in unrolled["rows"] if r.get("unroll") == 2] == [" unroll 2"]
+    assert any(d.name.endswith("-u2") for d in (root / "out" / "Tabletop-O5" / "models").iterdir())
+    with pytest.raises(SystemExit):
+        T.main(args + ["--unroll", "0"])
 
 
 def test_the_failure_probe_reruns_the_evaluation(smoke, tmp_path):

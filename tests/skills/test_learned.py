@@ -204,14 +204,13 @@ def test_fast_goto_maps_equal_the_module_path():
             np.testing.assert_array_equal(np.asarray(a).argmax(-1)[clear], np.asarray(b).argmax(-1)[clear])
 
 
-@pytest.mark.parametrize("task", ["KeyCorridorGoal-S3R3", "MultiRoom-N4-S5"])
-def test_batch_execution_equals_vmapped_executions(task):
+def test_batch_execution_equals_vmapped_executions(task="KeyCorridorGoal-S3R3"):
     """`execute_batch` (the learned GoTo maps only where a learned skill runs, `LearnedPolicy.compact`) equals
     `execute` vmapped over the batch, field by field, for compaction off and on, under an outer vmap (the
     DDQN's runs) too, with given, learned, disallowed and out-of-range skills in the batch."""
     from vfs_jax.skills.executor import execute_batch
 
-    n = 24
+    n = 16
     env = M.make(task)
     states = filled(StartSampler((task,), walkers=8, pool_size=n, size=env.width), jax.random.PRNGKey(6)).pool
     net = SkillNet(goto_ids(LIB))

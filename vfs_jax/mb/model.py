@@ -9,7 +9,10 @@ o, so one planner (`vfs_jax.mb.planners`) serves all of them:
 - `ImageModel`: the raw-image baseline: a small CNN encoder + 2 FC layers over a reduced-resolution image,
   predicting the next image at the same resolution (the paper uses MobileNetV2; predicting its own latent
   would collapse). Rolled out by feeding its predictions back.
-Trained by regression (`ModelFit`, Adam, the PureJaxRL shape: `init(key)`, `chunk(state, data)`).
+Trained by regression (`ModelFit`, Adam, the PureJaxRL shape: `init(key)`, `chunk(state, data)`): on
+`Transitions` the paper's one-step loss; on `Windows` (k consecutive skills of a chained trajectory) the loss of
+the model's own k-step rollout, fed its predictions as the planner feeds them (`ModelConfig.unroll`, an option:
+a one-step fit compounds its errors over the planner's horizon).
 """
 
 from dataclasses import dataclass
@@ -99,15 +102,37 @@ class Transitions:
     x_next: jax.Array  # f32[n, *shape]
 
 
+@struct.dataclass
+class Windows:
+    """k consecutive skills of chained trajectories: x f32[n, k + 1, *shape] (the states), o int32[n, k]."""
+
+    x: jax.Array
+    o: jax.Array
+
+
+def windows(x, o, k: int) -> Windows:
+    """Every window of `k` consecutive skills of trajectories x [b, L + 1, *shape], o [b, L] (numpy or jax)."""
+    x, o = np.asarray(x), np.asarray(o)
+    if o.ndim != 2 or x.shape[:2] != (o.shape[0], o.shape[1] + 1):
+        raise ValueError(f"windows: x must be [b, L + 1, ...] and o [b, L], got {x.shape} and {o.shape}")
+    if not isinstance(k, int) or not 1 <= k <= o.shape[1]:
+        raise ValueError(f"windows: k must be an int in [1, {o.shape[1]}] (the trajectories' length), got {k!r}")
+    starts = range(o.shape[1] - k + 1)
+    wx = np.stack([x[:, t:t + k + 1] for t in starts], 1).reshape(-1, k + 1, *x.shape[2:])
+    wo = np.stack([o[:, t:t + k] for t in starts], 1).reshape(-1, k)
+    return Windows(jnp.asarray(wx), jnp.asarray(wo, jnp.int32))
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     batch: int = 256
     updates_per_chunk: int = 200
     lr: float = 1e-3  # Adam (paper)
     max_grad_norm: float = 10.0
+    unroll: int = 1  # skills per training window: 1 is the paper's one-step loss, k > 1 fits k-step rollouts
 
     def __post_init__(self):
-        checks.positive_ints(self, "batch", "updates_per_chunk")
+        checks.positive_ints(self, "batch", "updates_per_chunk", "unroll")
         if not self.lr > 0 or not self.max_grad_norm > 0:
             raise ValueError(f"ModelConfig.lr and max_grad_norm must be > 0, got {self.lr}, {self.max_grad_norm}")
 
@@ -128,7 +153,18 @@ class ModelFit:
     def loss(self, params, x, o, x_next):
         return jnp.mean((self.model(params, x, o) - x_next) ** 2)
 
-    def update(self, ms: FitState, data: Transitions):
+    def rollout(self, params, x0, o):
+        """The model's own predictions f32[k, n, *shape] from x0 [n, ...] under skills o [n, k], each fed back."""
+        step = lambda x, ot: (lambda xn: (xn, xn))(self.model(params, x, ot))
+        return jax.lax.scan(step, x0, jnp.swapaxes(o, 0, 1))[1]
+
+    def rollout_loss(self, params, x, o):
+        """Mean squared error of the k-step rollout from each window's first state, over its k predictions."""
+        return jnp.mean((self.rollout(params, x[:, 0], o) - jnp.swapaxes(x[:, 1:], 0, 1)) ** 2)
+
+    def update(self, ms: FitState, data):
+        if isinstance(data, Windows):
+            return minibatch.step(self._tx(), ms, self.rollout_loss, data.o.shape[0], self.cfg.batch, (data.x, data.o))
         return minibatch.step(self._tx(), ms, self.loss, data.o.shape[0], self.cfg.batch, (data.x, data.o, data.x_next))
 
     def chunk(self, ms: FitState, data: Transitions):
@@ -147,3 +183,12 @@ class ModelFit:
         tot = [f(params, *rows(i)) for i in range(0, n, batch)]
         size = n * int(np.prod(data.x.shape[1:]))
         return {"mse": float(sum(t[0] for t in tot)) / size, "mse_identity": float(sum(t[1] for t in tot)) / size}
+
+    def evaluate_rollout(self, params, data: Windows, batch: int = 1024) -> dict:
+        """Held-out mean-squared error of the k-step rollout at each step 1..k (the planner's view of the model)."""
+        f = jax.jit(lambda p, x, o: jnp.sum((self.rollout(p, x[:, 0], o) - jnp.swapaxes(x[:, 1:], 0, 1)) ** 2,
+                                            axis=tuple(range(1, x.ndim))))
+        n = data.o.shape[0]
+        tot = sum(np.asarray(f(params, data.x[i:i + batch], data.o[i:i + batch])) for i in range(0, n, batch))
+        per = tot / (n * int(np.prod(data.x.shape[2:])))
+        return {"rollout_mse": [float(v) for v in per]}
