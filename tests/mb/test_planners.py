@@ -96,3 +96,29 @@ def test_min_cost_sees_the_goal_along_the_way():
     np.testing.assert_allclose(least, [0.0, 2.0])
     total = rollout_costs(additive, squared_distance, PlannerConfig(horizon=2, cost="sum"), D, jnp.zeros(2), goal, seqs)
     np.testing.assert_allclose(total, [1.0, 7.0])
+
+
+def test_beam_search_is_exhaustive_when_wide_and_solves_the_lock():
+    """With a beam as wide as every sequence of H = 2 it returns the exhaustive optimum (its reported cost is the
+    sequence's own cost, recomputed); it skips invalid skills; a beam of 4 opens the combination lock exactly,
+    where random shooting does not; every cost kind runs."""
+    import itertools
+
+    D = _table(3)
+    goal = D[1] + D[4] + 0.3
+    valid = jnp.ones(N, bool).at[4].set(False)
+    for cost in ("final", "min", "sum"):
+        cfg = PlannerConfig("beam", horizon=2, beam=N * N, cost=cost)
+        info = jax.jit(make_plan(cfg, additive))(D, jax.random.PRNGKey(0), jnp.zeros(3), goal, valid)
+        seqs = jnp.asarray([s for s in itertools.product(range(N), repeat=2) if 4 not in s], jnp.int32)
+        brute = np.asarray(rollout_costs(additive, squared_distance, cfg, D, jnp.zeros(3), goal, seqs))
+        np.testing.assert_allclose(float(info.cost), brute.min(), rtol=1e-5)
+        own = rollout_costs(additive, squared_distance, cfg, D, jnp.zeros(3), goal, info.sequence[None])
+        np.testing.assert_allclose(float(own[0]), float(info.cost), rtol=1e-5)
+        assert 4 not in np.asarray(info.sequence) and int(info.skill) == int(info.sequence[0])
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    beam = _lock_costs("beam", keys, beam=4, cost="sum")
+    final = _lock_costs("beam", keys, beam=4)
+    assert np.allclose(final, 0.0) and beam.max() < _lock_costs("random", keys, cost="sum").min()
+    with pytest.raises(ValueError, match="beam"):
+        PlannerConfig("beam", beam=0)

@@ -1,4 +1,4 @@
-"""Sampling planners over discrete skill sequences, one jitted function each: random shooting, CEM, MPPI.
+"""Planners over discrete skill sequences, one jitted function each: random shooting, CEM, MPPI, beam search.
 
 A plan scores K candidate sequences of H skills by rolling a one-step model (`vfs_jax.mb.model`) out
 from x0 and measuring `score(x_H, x_goal)` (paper App. A.2: random shooting, K = 50, H = 7 on O5 and 15
@@ -8,6 +8,8 @@ towards the candidates weighted by exp(-cost / lambda)), so they spend `iteratio
 The first skill of the best sequence seen is returned (MPC executes it and re-plans). With the paper's
 final-state cost every sequence that ends at the goal ties, detours included, so MPC can dither; the cost
 "sum" (the score summed along the sequence) prefers reaching the goal early and staying there.
+"beam" is not sampled: it keeps the `beam` best partial sequences, extends each by every valid skill and keeps the
+best `beam` again, H times (beam x skills x H model calls; an ablation beside the paper's sampling planners).
 """
 
 from dataclasses import dataclass
@@ -18,7 +20,7 @@ from flax import struct
 
 from vfs_jax import checks
 
-KINDS = ("random", "cem", "mppi")
+KINDS = ("random", "cem", "mppi", "beam")
 COSTS = ("final", "min", "sum")
 
 
@@ -32,13 +34,14 @@ class PlannerConfig:
     temperature: float = 0.1  # MPPI: lambda, as a fraction of the round's cost range
     smoothing: float = 0.7  # CEM/MPPI: weight of the refit distribution against the previous one
     cost: str = "final"  # "final": score x_H (paper); "min": the best along the way; "sum": summed along the way
+    beam: int = 4  # beam search: the partial sequences kept at each step
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"PlannerConfig.kind must be one of {KINDS}, got {self.kind!r}")
         if self.cost not in COSTS:
             raise ValueError(f"PlannerConfig.cost must be one of {COSTS}, got {self.cost!r}")
-        checks.positive_ints(self, "candidates", "horizon", "iterations", "elites")
+        checks.positive_ints(self, "candidates", "horizon", "iterations", "elites", "beam")
         if self.elites > self.candidates:
             raise ValueError(f"PlannerConfig.elites ({self.elites}) must be <= candidates ({self.candidates})")
         if not self.temperature > 0 or not 0 < self.smoothing <= 1:
@@ -77,6 +80,9 @@ def make_plan(cfg: PlannerConfig, model, score=squared_distance):
     """plan(params, key, x0, goal, valid bool[n_skills]) -> PlanInfo, pure and jittable (vmap it over
     episodes). `model(params, x[K, ...], o[K]) -> x'`; `score(x[K, ...], goal) -> f32[K]` (lower is better)."""
 
+    if cfg.kind == "beam":
+        return _beam_plan(cfg, model, score)
+
     def plan(params, key, x0, goal, valid):
         n = valid.shape[0]
         valid = valid | ~valid.any()  # nothing valid: sample all (each skill is then a no-op)
@@ -105,5 +111,38 @@ def make_plan(cfg: PlannerConfig, model, score=squared_distance):
         init = (logits, jnp.zeros(cfg.horizon, jnp.int32), jnp.float32(jnp.inf))
         (_, seq, cost), (seqs, costs) = jax.lax.scan(round_, init, jax.random.split(key, rounds))
         return PlanInfo(seq[0], seq, cost, seqs[-1], costs[-1])
+
+    return plan
+
+
+def _beam_plan(cfg: PlannerConfig, model, score):
+    """Beam search over skill sequences: `PlanInfo` like the sampling planners (`candidates`: the final beam)."""
+    b, h = cfg.beam, cfg.horizon
+
+    def plan(params, key, x0, goal, valid):
+        del key  # deterministic
+        n = valid.shape[0]
+        valid = valid | ~valid.any()
+        x = jnp.broadcast_to(x0, (b,) + x0.shape)
+        ranked = jnp.full(b, jnp.inf).at[0].set(0.0)  # one live root: the copies start out of the beam
+        along = {"final": 0.0, "min": jnp.inf, "sum": 0.0}[cfg.cost]
+        acc = jnp.where(jnp.isinf(ranked), jnp.inf, along)
+
+        def step(carry, t):
+            x, acc, ranked, seqs = carry
+            xs = model(params, jnp.repeat(x, n, 0), jnp.tile(jnp.arange(n, dtype=jnp.int32), b))  # [b * n, ...]
+            s = score(xs, goal).reshape(b, n)
+            a = acc[:, None]
+            new = {"final": s, "min": jnp.minimum(a, s), "sum": a + s}[cfg.cost]
+            new = jnp.where(valid[None] & jnp.isfinite(ranked)[:, None], new, jnp.inf).reshape(-1)
+            _, top = jax.lax.top_k(-new, b)
+            parent, skill = top // n, (top % n).astype(jnp.int32)
+            seqs = seqs[parent].at[:, t].set(skill)
+            return (xs[top], new[top], new[top], seqs), None
+
+        init = (x, acc, ranked, jnp.zeros((b, h), jnp.int32))
+        (_, _, costs, seqs), _ = jax.lax.scan(step, init, jnp.arange(h))
+        i = jnp.argmin(costs)
+        return PlanInfo(seqs[i, 0], seqs[i], costs[i], seqs, costs)
 
     return plan
