@@ -3,6 +3,7 @@
 import numpy as np
 
 from envs.manip import skills as mskills
+from experiments import runinfo
 from vfs_jax.data import shards as S
 
 
@@ -22,7 +23,7 @@ def table3_md(payload: dict) -> str:
     reduced = {"smoke": " (SMOKE: a CI check of the plumbing, not a result)",
                "cpu": " (REDUCED: 1e5 transitions, small CNNs)"}.get(payload["preset"], "")
     lines = [f"# Table 3 (table-top MPC success), preset `{payload['preset']}`{reduced}", "",
-             f"`{payload['command']}` on {payload['device_kind']} ({payload['backend']}), commit {payload['commit']}, "
+             f"`{payload['command']}` on {runinfo.device_label(payload)}, commit {payload['commit']}, "
              f"{payload['date']}, wall {payload['wall_s'] / 60:.1f} min.", "",
              "| method | planner | " + " | ".join(f"{c} ours (95% CI) [first 20]" for c in cols) + " | "
              + " | ".join(f"{c} paper" for c in cols) + " |",

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 
+from experiments import runinfo
 from vfs_jax.run import write_json
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -33,7 +34,7 @@ def _fmt(r):
 def _header(meta):
     return (f"Command: `{meta['command']}`; preset `{meta['preset']}`"
             f"{' (REDUCED: fewer steps than the paper scale)' if meta['reduced'] else ''}; device "
-            f"{meta['backend']} {meta['device_kind']}; commit {meta['commit']}; {meta['date']}; wall "
+            f"{runinfo.device_label(meta)}; commit {meta['commit']}; {meta['date']}; wall "
             f"{meta.get('wall_s', 0) / 60:.1f} min"
             + (f" after {meta['skills_train_s'] / 60:.1f} min training the skills in the same call (end to end "
                f"{(meta['skills_train_s'] + meta.get('wall_s', 0)) / 60:.1f} min)"

@@ -63,6 +63,14 @@ def meta(*packages: str) -> dict:
             "versions": versions(*packages)}
 
 
+def device_label(meta: dict) -> str:
+    """How a table names its device: the accelerator's kind, or on the CPU its model and core count (a CPU's
+    kind is only "cpu"); falls back to the kind for records written before `cpu_model` was kept."""
+    if meta.get("backend") == "cpu" and meta.get("cpu_model"):
+        return f"cpu, {meta.get('cpu_count')} cores {meta['cpu_model']}"
+    return f"{meta.get('backend')} {meta.get('device_kind')}"
+
+
 def write_json(path: str | None, payload) -> None:
     """Write `payload` as indented JSON when a path is given."""
     if path:

@@ -21,3 +21,10 @@ def test_the_commit_is_the_one_the_process_started_on(monkeypatch):
     first = runinfo.commit()
     monkeypatch.setenv("VFS_COMMIT", "not-the-start")
     assert runinfo.commit() == first and runinfo.meta()["commit"] == first
+
+
+def test_the_device_label_names_a_cpu_by_its_model():
+    assert runinfo.device_label({"backend": "cpu", "device_kind": "cpu", "cpu_count": 2,
+                                 "cpu_model": "AMD EPYC (avx512)"}) == "cpu, 2 cores AMD EPYC (avx512)"
+    assert runinfo.device_label({"backend": "gpu", "device_kind": "NVIDIA H200", "cpu_model": "x"}) == "gpu NVIDIA H200"
+    assert runinfo.device_label({"backend": "cpu", "device_kind": "cpu"}) == "cpu cpu"  # records before cpu_model
