@@ -158,9 +158,13 @@ class ModelFit:
         step = lambda x, ot: (lambda xn: (xn, xn))(self.model(params, x, ot))
         return jax.lax.scan(step, x0, jnp.swapaxes(o, 0, 1))[1]
 
+    def _rollout_sq(self, params, x, o):
+        """Squared errors f32[k, n, *shape] of the k-step rollout from each window's first state (x [n, k + 1, ...])."""
+        return (self.rollout(params, x[:, 0], o) - jnp.swapaxes(x[:, 1:], 0, 1)) ** 2
+
     def rollout_loss(self, params, x, o):
         """Mean squared error of the k-step rollout from each window's first state, over its k predictions."""
-        return jnp.mean((self.rollout(params, x[:, 0], o) - jnp.swapaxes(x[:, 1:], 0, 1)) ** 2)
+        return jnp.mean(self._rollout_sq(params, x, o))
 
     def update(self, ms: FitState, data):
         if isinstance(data, Windows):
@@ -186,8 +190,7 @@ class ModelFit:
 
     def evaluate_rollout(self, params, data: Windows, batch: int = 1024) -> dict:
         """Held-out mean-squared error of the k-step rollout at each step 1..k (the planner's view of the model)."""
-        f = jax.jit(lambda p, x, o: jnp.sum((self.rollout(p, x[:, 0], o) - jnp.swapaxes(x[:, 1:], 0, 1)) ** 2,
-                                            axis=tuple(range(1, x.ndim))))
+        f = jax.jit(lambda p, x, o: jnp.sum(self._rollout_sq(p, x, o), axis=tuple(range(1, x.ndim))))
         n = data.o.shape[0]
         tot = sum(np.asarray(f(params, data.x[i:i + batch], data.o[i:i + batch])) for i in range(0, n, batch))
         per = tot / (n * int(np.prod(data.x.shape[2:])))

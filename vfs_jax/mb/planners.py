@@ -124,24 +124,21 @@ def _beam_plan(cfg: PlannerConfig, model, score):
         n = valid.shape[0]
         valid = valid | ~valid.any()
         x = jnp.broadcast_to(x0, (b,) + x0.shape)
-        ranked = jnp.full(b, jnp.inf).at[0].set(0.0)  # one live root: the copies start out of the beam
-        along = {"final": 0.0, "min": jnp.inf, "sum": 0.0}[cfg.cost]
-        acc = jnp.where(jnp.isinf(ranked), jnp.inf, along)
+        live = jnp.arange(b) == 0  # one root: its copies start out of the beam
+        acc = jnp.full(b, {"final": 0.0, "min": jnp.inf, "sum": 0.0}[cfg.cost])
 
         def step(carry, t):
-            x, acc, ranked, seqs = carry
+            x, acc, live, seqs = carry
             xs = model(params, jnp.repeat(x, n, 0), jnp.tile(jnp.arange(n, dtype=jnp.int32), b))  # [b * n, ...]
             s = score(xs, goal).reshape(b, n)
             a = acc[:, None]
             new = {"final": s, "min": jnp.minimum(a, s), "sum": a + s}[cfg.cost]
-            new = jnp.where(valid[None] & jnp.isfinite(ranked)[:, None], new, jnp.inf).reshape(-1)
+            new = jnp.where(valid[None] & live[:, None], new, jnp.inf).reshape(-1)
             _, top = jax.lax.top_k(-new, b)
-            parent, skill = top // n, (top % n).astype(jnp.int32)
-            seqs = seqs[parent].at[:, t].set(skill)
-            return (xs[top], new[top], new[top], seqs), None
+            seqs = seqs[top // n].at[:, t].set((top % n).astype(jnp.int32))
+            return (xs[top], new[top], jnp.isfinite(new[top]), seqs), None
 
-        init = (x, acc, ranked, jnp.zeros((b, h), jnp.int32))
-        (_, _, costs, seqs), _ = jax.lax.scan(step, init, jnp.arange(h))
+        (_, costs, _, seqs), _ = jax.lax.scan(step, (x, acc, live, jnp.zeros((b, h), jnp.int32)), jnp.arange(h))
         i = jnp.argmin(costs)
         return PlanInfo(seqs[i, 0], seqs[i], costs[i], seqs, costs)
 
