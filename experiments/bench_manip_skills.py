@@ -44,11 +44,18 @@ def scenes(env, batch: int, seed: int = 0):
     return jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(seed), batch))
 
 
-def run(task: str, batch: int, threads: int, repeats: int, mjx_batch: int | None, log=print) -> list[dict]:
+def run(task: str, batch: int, threads: int, repeats: int, mjx_batch: int | None, log=print,
+        mjx_only: bool = False) -> list[dict]:
+    """The rows (render, c, mjx, agreement; `mjx_only`: the mjx row alone, for batches the C row would take
+    minutes over)."""
     env = manip.make(task)
     start, skill = scenes(env, batch)
-    render = jax.jit(jax.vmap(env.render))
     rows = []
+    if mjx_only:
+        rows.append(_mjx_row(env, start, skill, min(mjx_batch or batch, batch))[0])
+        log(rows[-1])
+        return rows
+    render = jax.jit(jax.vmap(env.render))
     _, r_first, r_s = _time(render, start, repeats=repeats)
     rows.append({"what": "render", "batch": batch, "images_per_s": batch / r_s, "ms_per_image": 1e3 * r_s / batch,
                  "compile_s": r_first - r_s})
@@ -61,11 +68,8 @@ def run(task: str, batch: int, threads: int, repeats: int, mjx_batch: int | None
                  "compile_s": c_first - c_s, "success": float(np.mean(c_info.success))})
     log(rows[-1])
     nb = min(mjx_batch or batch, batch)
-    sub = jax.tree.map(lambda x: x[:nb], (start, skill))
-    step = jax.jit(jax.vmap(lambda s, k: (lambda out: (out, env.render(out[0])))(env.step(s, k))))
-    ((m_end, m_info), _), m_first, m_s = _time(step, *sub, repeats=1)
-    rows.append({"what": "mjx", "batch": nb, "skills_per_s": nb / m_s, "seconds": m_s, "compile_s": m_first - m_s,
-                 "success": float(np.mean(m_info.success))})
+    row, m_end, m_info = _mjx_row(env, start, skill, nb)
+    rows.append(row)
     log(rows[-1])
     pos = lambda s: np.asarray(jax.vmap(lambda x: core.object_pos(env.physics, x.data))(s))[:, :10]
     c_sub = jax.tree.map(lambda x: x[:nb], (c_end, c_info))
@@ -77,6 +81,17 @@ def run(task: str, batch: int, threads: int, repeats: int, mjx_batch: int | None
     return rows
 
 
+def _mjx_row(env, start, skill, nb: int):
+    """(row, end states, skill info) of `jit(vmap(step + render))` over the first `nb` scenes, timed once after
+    its compile."""
+    sub = jax.tree.map(lambda x: x[:nb], (start, skill))
+    step = jax.jit(jax.vmap(lambda s, k: (lambda out: (out, env.render(out[0])))(env.step(s, k))))
+    ((m_end, m_info), _), m_first, m_s = _time(step, *sub, repeats=1)
+    row = {"what": "mjx", "batch": nb, "skills_per_s": nb / m_s, "seconds": m_s, "compile_s": m_first - m_s,
+           "success": float(np.mean(m_info.success))}
+    return row, m_end, m_info
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="Tabletop-O10", choices=manip.NAMES)
@@ -84,6 +99,7 @@ def main():
     p.add_argument("--mjx-batch", type=int, default=None, help="scenes for the MJX row (default: --batch)")
     p.add_argument("--threads", type=int, default=None, help="C MuJoCo threads (default: the cores)")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--mjx-only", action="store_true", help="the MJX row alone (no render, C or agreement rows)")
     p.add_argument("--json", default=None)
     a = p.parse_args()
     for name in ("batch", "repeats"):
@@ -98,7 +114,7 @@ def main():
         done.append(row)
         runinfo.write_json(a.json, {"task": a.task, "rows": done, "command": command, **runinfo.meta()})
 
-    run(a.task, a.batch, threads, a.repeats, a.mjx_batch, log=emit)
+    run(a.task, a.batch, threads, a.repeats, a.mjx_batch, log=emit, mjx_only=a.mjx_only)
 
 
 if __name__ == "__main__":

@@ -27,11 +27,18 @@
 #   encoder trained first: train_repr --method ae --preset full) on MR2, MR4 and KC7; checkpoints in runs/gpu_*
 #   on the machine, so a second call on a warm machine resumes where the first stopped (KC7_S=0 skips the first
 #   step; AE_TASKS=<comma list> replaces the AE tasks)
+# PART s32 (issues 14, 17): MJX skill executions/s on O10 at batch ${MJX_BATCH:-16384} (the MJX row alone), then the
+#   online baselines' `cpu`-preset rows (1 seed, the cpu sweep; an encoder trained with the DDQN, which the GPU runs
+#   far faster than the 2-core CPU) over the cpu-preset skills carried to the device (carry [".whl",
+#   "runs/skills/cpu"]): REPRS (default curl raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65; NAME:DIM for the size
+#   ablation), one after another until WALL_S (default 560) seconds from the start; checkpoints in runs/gpu_s32 on
+#   the machine, so the same command on a warm machine resumes where the last call stopped and skips what finished
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32" >&2; exit 2 ;; esac
+t_start=$(date +%s)
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
 mkdir -p "$out"
@@ -95,6 +102,23 @@ case $part in
       --out runs/gpu_kc7 --results "$out/maze_full_kc7"
     step "${AE_S:-330}" experiments.train_maze --preset full --repr ae --skills "$sk" \
       --tasks "${AE_TASKS:-MultiRoom-N2-S4,MultiRoom-N4-S5,KeyCorridorGoal-S6R3}" --out runs/gpu_ae --results "$out/maze_ae_full" ;;
+  s32)
+    sk=${SKILLS:-runs/skills/cpu}
+    left() { echo $(( t_start + ${WALL_S:-560} - $(date +%s) )); }
+    mkdir -p runs/gpu_s32
+    if [ ! -e runs/gpu_s32/done_mjx ]; then
+      step "${MJX_S:-150}" experiments.bench_manip_skills --task Tabletop-O10 --batch "${MJX_BATCH:-16384}" --mjx-only \
+        --json "$out/bench_manip_skills_mjx_${MJX_BATCH:-16384}.json" && touch runs/gpu_s32/done_mjx
+    fi
+    for rd in ${REPRS:-curl raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65}; do
+      r=${rd%%:*}; d=13; [ "$r" != "$rd" ] && d=${rd#*:}
+      name=${r/+/_}$([ "$d" = 13 ] || echo "_$d")
+      [ -e "runs/gpu_s32/done_$name" ] && continue
+      t=$(left); [ "$t" -lt 60 ] && { echo "s32: $t s left, $name not started" | tee -a "$log"; break; }
+      step "$t" experiments.train_maze --preset cpu --repr "$r" --repr-dim "$d" --skills "$sk" --out runs/gpu_s32 \
+        --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
+        && ! grep -q '"partial": true' "$out/maze_cpu/$name/table1.json" && touch "runs/gpu_s32/done_$name"
+    done ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \

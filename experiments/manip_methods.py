@@ -13,11 +13,16 @@ against the goal's x, and which one-step model predicts it:
   error from the model's and the planner's.
 - **VFS gated** (an ablation): VFS with each value set to 0 where the critics' presence head reads A or B
   off the table (`ImageCritics.gated`), the zero the skill semantics give absent pairs.
+- Score `held` (an ablation, `train_manip --score held`, for the methods over skill values): the squared distance
+  over the dims where the goal's Z reads a held relation (>= `HELD`) only, so the planner is asked for every
+  relation the goal image shows and for nothing else (the paper's MSE also asks that every other pair keep the
+  goal scene's "movable" value).
 - **VAE** / **CPC** (issue 17): x = a 100-d embedding of that pooled image (`vfs_jax.repr.image_baselines`,
   trained offline on the training shards' images), the VFS model over it, cost ||x - x_g||^2; given the
   true mask as Raw Image is.
 """
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -33,6 +38,9 @@ from vfs_jax.mb.planners import squared_distance
 from vfs_jax.repr.image_critics import CameraObs
 
 VALID = 0.35  # a value above this: the critics see A and B on the table (absent pairs read 0, moves ~0.75)
+HELD = 0.9  # a value at or above this: the relation holds (held pairs read 1, moves ~0.75 = 0.98 ** 14)
+SCORES = ("mse", "held")  # the planner's score of x against the goal's x: the method's own, or `held_distance`
+VALUE_METHODS = ("VFS", "VFS exact", "VFS gated")  # x = the 90 skill values: the methods `held` applies to
 METHODS = ("VFS", "Oracle State", "Raw Image", "VAE", "CPC")
 ABLATIONS = ("VFS exact", "VFS gated")  # run only when named in --methods
 ALL = METHODS + ABLATIONS
@@ -61,6 +69,12 @@ def position_distance(x, goal):
     """Squared distance of the task objects' positions (the first 30 entries of the state vector)."""
     n = 3 * goals.N
     return ((x[..., :n] - goal[None, :n]) ** 2).sum(-1)
+
+
+def held_distance(x, goal):
+    """Squared distance over the dims where the goal reads a held relation (goal >= HELD); x [K, 90]."""
+    w = (goal >= HELD).astype(x.dtype)
+    return (((x - goal[None]) ** 2) * w[None]).reshape(x.shape[0], -1).sum(-1)
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,19 @@ def make(name: str, critics=None, critic_params=None, hidden=(500, 500, 500), im
                       lambda rgb, depth, state: jnp.asarray(state), lambda x, state: present_mask(state))
     return Method(name, ImageModel(image_size, 4, mskills.N_SKILLS, image_channels, image_hidden), squared_distance,
                   lambda rgb, depth, state: pool(rgb, depth, image_size), lambda x, state: present_mask(state))
+
+
+def scored(method: Method, score: str) -> Method:
+    """`method` planning with the score `score` (`SCORES`): "mse" leaves it as it is; "held" (`held_distance`)
+    needs x to be skill values (`VALUE_METHODS`)."""
+    if score not in SCORES:
+        raise ValueError(f"score must be one of {SCORES}, got {score!r}")
+    if score == "mse":
+        return method
+    if method.name not in VALUE_METHODS:
+        raise ValueError(f"score {score!r} reads skill values; it applies to {', '.join(VALUE_METHODS)}, "
+                         f"not {method.name!r}")
+    return dataclasses.replace(method, score=held_distance)
 
 
 def features_in_batches(method: Method, rgb, depth, state, batch: int = 512) -> np.ndarray:

@@ -2,7 +2,7 @@
 
     python -m experiments.train_manip [--preset smoke|cpu|full] [--tasks Tabletop-O5,Tabletop-O10]
         [--methods VFS,Oracle State,Raw Image,VAE,CPC] [--planners random,cem,mppi] [--data DIR] [--out DIR]
-        [--results DIR] [--candidates K] [--rounds N] [--model-chunks N] [--unroll K]
+        [--results DIR] [--candidates K] [--rounds N] [--model-chunks N] [--unroll K] [--score mse|held]
 
 Per task: collects the skill-transition shards (or reuses them, `collect_manip`), trains the image critics
 (or reuses them, `train_manip_critics`) and the VAE / CPC image encoders (100-d, issue 17), trains one
@@ -10,7 +10,8 @@ one-step model per method on the training shards
 (`vfs_jax.mb.model`, orbax checkpoints: rerun to resume), then evaluates MPC (`vfs_jax.mb.mpc`) on start
 scenes with semantic goals whose goal scenes the scripted solver reached (`envs.manip.solver`). Writes
 `<results>/table3.json` and `.md` (ours beside the paper's), a value-trace PNG and a t-SNE PNG of Z.
-A planner budget (K, CEM / MPPI rounds) or model fit other than the preset's gives rows labelled apart.
+A planner budget (K, CEM / MPPI rounds), model fit or score (`--score held`: only the relations the goal's Z
+reads as held, `manip_methods.held_distance`) other than the preset's gives rows labelled apart.
 """
 
 import os
@@ -64,6 +65,7 @@ class Preset:
     image_channels: tuple[int, ...] = (32, 64)
     image_hidden: int = 512
     image_size: int = 16  # the pooled image of Raw Image and of the VAE / CPC encoders
+    score: str = "mse"  # the planner's score (`manip_methods.SCORES`): the method's own (paper), or "held"
 
     def task_horizon(self, task: str) -> int:
         """The planner's H on `task` (the paper's unless the preset names its own)."""
@@ -273,6 +275,9 @@ def main(argv=None):
                     help="the one-step models' training chunks (default: the preset's)")
     ap.add_argument("--unroll", type=int, default=None,
                     help="fit the models on their own k-skill rollouts (default 1: the paper's one-step loss)")
+    ap.add_argument("--score", choices=manip_methods.SCORES, default=None,
+                    help="mse: each method's own distance to the goal (paper); held: for the methods over skill "
+                         "values, only the dims where the goal's Z reads a held relation")
     ap.add_argument("--rounds", type=int, default=None,
                     help="CEM / MPPI rounds of K candidates (default: the preset's; random shooting always 1)")
     ap.add_argument("--backend", choices=("c", "mjx"), default=None,
@@ -313,13 +318,16 @@ def main(argv=None):
         if v is not None and v < 1:
             ap.error(f"{flag} must be a positive int, got {v}")
     p = dataclasses.replace(p, candidates=a.candidates or p.candidates, iterations=a.rounds or p.iterations,
-                            model_chunks=a.model_chunks or p.model_chunks,
+                            model_chunks=a.model_chunks or p.model_chunks, score=a.score or p.score,
                             model=dataclasses.replace(p.model, unroll=a.unroll or p.model.unroll))
     for k in planners:
         try:
             PlannerConfig(kind=k, candidates=p.candidates)
         except ValueError as e:
             ap.error(f"--planners: {e}")
+    if p.score != "mse" and set(methods) - set(manip_methods.VALUE_METHODS):
+        ap.error(f"--score {p.score} reads skill values: it applies to --methods "
+                 f"{','.join(manip_methods.VALUE_METHODS)} only, got {a.methods!r}")
     if a.data is not None and len(tasks) != 1:
         ap.error(f"--data names one task's shards; pass one --tasks, got {a.tasks!r}")
     default = f"runs/manip/{p.name}/results" if p.name == "smoke" else f"results/manip/{p.name}"
@@ -353,6 +361,7 @@ def main(argv=None):
             method = manip_methods.make(name, critics, cparams, p.hidden, p.image_size, p.image_channels,
                                         p.image_hidden, encoder)
             params, minfo = train_model(p, method, task, data, out, n_train, n, bound)
+            method = manip_methods.scored(method, p.score)  # the same model; the planner's score may differ
             info["models"][name] = minfo
             goal_x, _ = make_observe(env, method)(jax.tree.map(jnp.asarray, ends))
             best = None
@@ -364,7 +373,7 @@ def main(argv=None):
                     ok = np.asarray(eps.success)
                     rows.append({"task": task, "method": name, "planner": k, "cost": cost,
                                  "candidates": cfg.candidates, "rounds": cfg.iterations,
-                                 "model_chunks": p.fit_chunks, "unroll": p.model.unroll,
+                                 "model_chunks": p.fit_chunks, "unroll": p.model.unroll, "score": p.score,
                                  "budget_label": budget_label(cfg, p, PRESETS[p.name]), "success": float(ok.mean()),
                                  "n": int(ok.size), "ci95": list(wilson(int(ok.sum()), ok.size)),
                                  "success_first20": float(ok[:20].mean()),
@@ -393,8 +402,8 @@ def main(argv=None):
 
 def budget_label(cfg: PlannerConfig, p: Preset, preset: Preset) -> str:
     """'' for the preset's planner budget and model fit, else ' K=200 x 8 rounds' (' K=200' for random
-    shooting) and / or ' model 60 chunks' / ' unroll 4': set apart in Table 3, so such a row never replaces the
-    preset's."""
+    shooting) and / or ' model 60 chunks' / ' unroll 4' / ' score held': set apart in Table 3, so such a row never
+    replaces the preset's."""
     rounds = 1 if cfg.kind == "random" else preset.iterations
     label = ""
     if (cfg.candidates, cfg.iterations) != (preset.candidates, rounds):
@@ -403,6 +412,8 @@ def budget_label(cfg: PlannerConfig, p: Preset, preset: Preset) -> str:
         label += f" model {p.fit_chunks} chunks"
     if p.model.unroll != preset.model.unroll:
         label += f" unroll {p.model.unroll}"
+    if p.score != preset.score:
+        label += f" score {p.score}"
     return label
 
 

@@ -100,6 +100,28 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     assert any(d.name.endswith("-u2") for d in (root / "out" / "Tabletop-O5" / "models").iterdir())
     with pytest.raises(SystemExit):
         T.main(args + ["--unroll", "0"])
+    # the "held" score plans with the same model (no fit of its own) and gives rows of their own
+    held = T.main(args + ["--methods", "VFS", "--planners", "random", "--score", "held", "--data", data])
+    new = [r for r in held["rows"] if r.get("score") == "held"]
+    assert [(r["method"], r["budget_label"]) for r in new] == [("VFS", " score held")]
+    assert held["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == payload["tasks"]["Tabletop-O5"]["models"]["VFS"][
+        "history"]
+    assert [r for r in held["rows"] if r["planner"] == "random" and not r.get("budget_label")] == payload["rows"]
+
+
+def test_held_score_reads_only_the_goals_held_relations():
+    M = T.manip_methods
+    goal = T.jnp.array([1.0, 0.75, 0.0, 0.95])  # held, movable, absent, held
+    x = T.jnp.array([[1.0, 0.0, 1.0, 0.95],  # every held one reached: the rest is not asked for
+                     [0.75, 0.75, 0.0, 0.75]])  # two held ones missed
+    np.testing.assert_allclose(np.asarray(M.held_distance(x, goal)), [0.0, 0.0625 + 0.04], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(M.squared_distance(x, goal)), [0.5625 + 1.0, 0.0625 + 0.04], rtol=1e-6)
+    exact = M.make("VFS exact")
+    assert M.scored(exact, "mse") is exact and M.scored(exact, "held").score is M.held_distance
+    with pytest.raises(ValueError, match="applies to VFS, VFS exact, VFS gated, not 'Oracle State'"):
+        M.scored(M.make("Oracle State"), "held")
+    with pytest.raises(ValueError, match="score must be one of"):
+        M.scored(exact, "l1")
 
 
 def test_the_failure_probe_reruns_the_evaluation(smoke, tmp_path):
@@ -134,6 +156,10 @@ def test_bad_arguments_name_the_allowed_values(capsys):
     with pytest.raises(SystemExit):
         T.main(["--preset", "smoke", "--rounds", "0"])
     assert "--rounds must be a positive int, got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        T.main(["--preset", "smoke", "--score", "held", "--methods", "VFS,Raw Image"])
+    assert "--score held reads skill values: it applies to --methods VFS,VFS exact,VFS gated only" in \
+        capsys.readouterr().err
 
 
 @pytest.mark.slow
