@@ -54,7 +54,10 @@ def table3_md(payload: dict) -> str:
     missing = [k for k in paper["rows"] if k not in {m for m, _, _ in keys}]
     lines += ["", "Paper rows not run here: " + (", ".join(missing) if missing else "none") + ".", "",
               "Cost `final` is the paper's ||x_H - x_g||^2; `sum` sums the score along the sequence (prefers "
-              "reaching the goal early). Oracle State scores object positions against the goal scene's.", ""]
+              "reaching the goal early). Oracle State scores object positions against the goal scene's."
+              + (" `score held`: the score counts only the values the goal's Z reads as held relations "
+                 "(`manip_methods.held_distance`), not the paper's squared error over all 90."
+                 if any(r.get("score", "mse") != "mse" for r in payload["rows"]) else ""), ""]
     for task, info in payload["tasks"].items():
         reach = ", ".join(f"{k} {v['reached']}/{v['tried']}" for k, v in info["solver_reach"].items())
         lines.append(f"- {task}: H = {info['horizon']}, budget {info['budget']} skills, {info['episodes']} episodes; "

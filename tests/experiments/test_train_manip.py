@@ -107,6 +107,8 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     assert held["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"] == payload["tasks"]["Tabletop-O5"]["models"]["VFS"][
         "history"]
     assert [r for r in held["rows"] if r["planner"] == "random" and not r.get("budget_label")] == payload["rows"]
+    md = (root / "res" / "table3.md").read_text()
+    assert "| VFS | random score held, cost final |" in md and "`score held`: the score counts only" in md
 
 
 def test_held_score_reads_only_the_goals_held_relations():
