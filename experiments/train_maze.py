@@ -148,9 +148,11 @@ PRESETS = {
                   transfer=("KeyCorridorGoal-S6R3", ("MultiRoom-N4-S5", "MultiRoom-N10-S4")), results="results/maze",
                   schedule=_LONG, task_hp=_TASK_HP, stop=_STOP),
 }
-# full: the cpu preset with the 4-config sweep (the cpu sweeps' target period on the KeyCorridors; gamma stays swept);
+# full: the cpu preset with the 4-config sweep (the cpu sweeps' target period on the KeyCorridors; gamma stays swept),
+# ending a task once the seeds of one config hold (session 30's H100 run, with every run required, ended none early);
 # with --devices N its 20 runs spread over the GPUs
-PRESETS["full"] = dataclasses.replace(PRESETS["cpu"], name="full", sweep=_SWEEP_FULL)
+PRESETS["full"] = dataclasses.replace(PRESETS["cpu"], name="full", sweep=_SWEEP_FULL,
+                                      stop=dataclasses.replace(_STOP, scope="config"))
 
 
 SWEEP_KEYS = {"lr": float, "gamma": float, "eps_decay_iters": int, "target_period": int}  # HParams' fields, typed
@@ -359,7 +361,8 @@ class TaskRun:
         bar.close()
         self.state, self.history = state, history
         if self.plateaued(history) and len(history) < self.p.chunks:
-            print(f"{self.task}: stopped at chunk {len(history)} of {self.p.chunks} (every run >= "
+            who = "every run" if self.p.stop.scope == "all" else "every seed of one config"
+            print(f"{self.task}: stopped at chunk {len(history)} of {self.p.chunks} ({who} >= "
                   f"{self.p.stop.success} on the curve layouts at {self.p.stop.patience} evaluations after epsilon's "
                   "decay)", file=sys.stderr)
         return self
@@ -371,7 +374,7 @@ class TaskRun:
             return False
         decay = max(int(c["eps_decay_iters"]) for c in self.p.sweep)
         first = -(-decay // self.p.ddqn.iters_per_chunk)
-        return self.p.stop.reached(history, first)
+        return self.p.stop.reached(history, first, self.cfg_of_run[: self.n_real])
 
     @property
     def train_s(self) -> float:
@@ -468,10 +471,11 @@ def main(argv=None):
     ap.add_argument("--explore-noop", action=argparse.BooleanOptionalAction, default=None,
                     help="an env's skill after a one-step no-op is random, not greedy (DDQNConfig.explore_noop; "
                          "vfs_jax/rl/explore.py); default: the preset's")
-    ap.add_argument("--stop", default=None, metavar="SUCCESS:PATIENCE|off",
-                    help="end a task's training once every run reads >= SUCCESS on the learning-curve layouts at "
-                         "PATIENCE evaluations in a row after epsilon's decay (vfs_jax/rl/plateau.py); off: train "
-                         "every chunk; default: the preset's (cpu, full 0.95:3; smoke off)")
+    ap.add_argument("--stop", default=None, metavar="SUCCESS:PATIENCE[:all|config]|off",
+                    help="end a task's training once every run (scope all) or every seed of one config (config) "
+                         "reads >= SUCCESS on the learning-curve layouts at PATIENCE evaluations in a row after "
+                         "epsilon's decay (vfs_jax/rl/plateau.py); off: train every chunk; default: the preset's "
+                         "(cpu 0.95:3, full 0.95:3:config; smoke off)")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
                          "(default: all)")

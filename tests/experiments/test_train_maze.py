@@ -66,6 +66,9 @@ def test_the_stop_rule_ends_training_early_and_a_stopped_run_stays_stopped(tmp_p
     again = T.TaskRun(p, TASK, tmp_path, base_seed=0).train()
     assert len(again.history) == 1 and again.run.latest() == 1
     assert not T.TaskRun(SMOKE, TASK, tmp_path, base_seed=0).plateaued(run.history)  # smoke: no rule
+    by_config = dataclasses.replace(SMOKE, stop=Plateau(0.0, 1, "config"))  # the full preset's scope, one config here
+    assert T.TaskRun(by_config, TASK, tmp_path, base_seed=0).plateaued(run.history)
+    assert T.PRESETS["full"].stop.scope == "config" and T.PRESETS["cpu"].stop.scope == "all"
 
 
 def test_other_config_and_corrupt_checkpoint_are_refused(tmp_path):

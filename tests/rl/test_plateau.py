@@ -29,14 +29,28 @@ def test_evaluations_before_epsilon_has_decayed_do_not_count():
     assert not Plateau(0.95, 1).reached(h, first_chunk=9)
 
 
-@pytest.mark.parametrize("text, want", [("0.9:2", Plateau(0.9, 2)), ("off", None), ("1:1", Plateau(1.0, 1))])
+def test_config_scope_stops_once_one_configs_seeds_all_hold():
+    cfg = [0, 0, 1, 1]  # two configs x two seeds
+    h = _hist([[1.0, 1.0, 0.2, 1.0]] * 3)  # config 0 holds; config 1's first seed does not
+    assert Plateau(0.95, 3, scope="config").reached(h, 1, cfg)
+    assert not Plateau(0.95, 3).reached(h, 1, cfg)  # scope all: every run
+    split = _hist([[1.0, 0.2, 0.2, 1.0]] * 3)  # one seed of each config under the bar
+    assert not Plateau(0.95, 3, scope="config").reached(split, 1, cfg)
+    assert Plateau(0.95, 3, scope="config").reached(split, 1, [0, 1, 1, 0])  # runs 0 and 3 as one config
+    mixed = _hist([[1.0, 1.0, 0.2, 1.0], [0.2, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]])  # neither holds 3 in a row
+    assert not Plateau(0.95, 3, scope="config").reached(mixed, 1, cfg)
+    assert not Plateau(0.95, 3, scope="config").reached(h, 1, None)  # no configs given: every run
+
+
+@pytest.mark.parametrize("text, want", [("0.9:2", Plateau(0.9, 2)), ("off", None), ("1:1", Plateau(1.0, 1)),
+                                        ("0.95:3:config", Plateau(0.95, 3, "config"))])
 def test_parse(text, want):
     assert Plateau.parse(text) == want
 
 
 @pytest.mark.parametrize("text, field", [("0.9", "SUCCESS:PATIENCE"), ("a:2", "SUCCESS:PATIENCE"),
                                          ("0.9:2:1", "SUCCESS:PATIENCE"), ("1.5:2", "Plateau.success"),
-                                         ("0.9:0", "Plateau.patience")])
+                                         ("0.9:0", "Plateau.patience"), ("0.9:2:any", "SCOPE one of all, config")])
 def test_bad_rules_are_refused_naming_the_field(text, field):
     with pytest.raises(ValueError, match=field):
         Plateau.parse(text)
