@@ -194,6 +194,18 @@ def test_critic_gate_turns_a_skill_its_critic_rules_out_into_a_one_step_no_op():
         states, goto_door, z)
     assert not bool(blocked.ran.any()) and np.asarray(blocked.steps).tolist() == [1, 1, 1, 1]
     np.testing.assert_array_equal(np.asarray(blocked.state.agent_pos), np.asarray(states.agent_pos))
+    # VFS + X reads [Z, X]: the gate reads the Z part alone (it once compared all 13 + 6 entries with 13 thresholds)
+    from vfs_jax.repr.encoders import Concat, Encoder
+
+    both = Concat(embed, Encoder(dim=6, size=25))
+    params = both.init(jax.random.PRNGKey(0))
+    zx = both(params, __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(states))
+    assert zx.shape == (4, len(LIB) + 6)
+    gated = Trainer(cfg, env, both, OraclePolicy(LIB), LIB, params, gate_lo=(0.0,) * len(LIB))
+    np.testing.assert_array_equal(np.asarray(gated._above_gate(zx)), np.asarray(z) > 0)
+    assert np.asarray(gated.execute_batch(states, goto_door, zx).ran).tolist() == runnable.tolist()
+    ts, m = jax.jit(gated.chunk)(gated.init(jax.random.PRNGKey(0), hparams()), hparams())
+    assert int(m["nan_step"]) == -1 and np.isfinite(float(m["loss"]))
 
 
 def test_eps_greedy_picks_only_allowed_skills_and_all_allowed_draws_what_no_mask_draws():

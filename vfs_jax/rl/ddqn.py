@@ -238,7 +238,9 @@ class Trainer:
 
     def _above_gate(self, z):
         """bool[n, k]: Z above each skill's `gate_lo` (0 without thresholds), the one reading of the critics
-        that both the critic gate and the action mask use."""
+        that both the critic gate and the action mask use. `z` may carry more than the k skill values (VFS + X
+        reads [Z, X], `encoders.Concat`): only its first k entries are Z."""
+        z = z[..., : len(self.library)]
         lo = jnp.zeros(z.shape[-1]) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
         return z > lo
 
