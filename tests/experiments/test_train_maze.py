@@ -96,7 +96,8 @@ def test_per_task_schedule_overrides_chunks_and_epsilon_only_for_its_tasks():
                              ("KeyCorridorGoal-S6R3", 0.95, 100), ("MultiRoom-N10-S4", 0.95, 500)):
         assert [(c["gamma"], c["target_period"]) for c in cpu.for_task(t).sweep] == [(gamma, period)], t
     full = PRESETS["full"]  # the cpu learner and schedule for each run, 4 configs; the same periods, gamma swept
-    assert full.ddqn == cpu.ddqn and full.schedule == cpu.schedule and full.stop == cpu.stop and len(full.sweep) == 4
+    assert full.ddqn == cpu.ddqn and full.schedule == cpu.schedule and len(full.sweep) == 4
+    assert full.stop == dataclasses.replace(cpu.stop, scope="config")  # the sweep ends once one config's seeds hold
     assert full.for_task("KeyCorridorGoal-S6R3").chunks == 40 and {c["lr"] for c in full.sweep} == {2.5e-4, 1e-3}
     for t, period in (("KeyCorridor-S3R3", 100), ("KeyCorridorGoal-S6R3", 100), ("MultiRoom-N6", 500)):
         assert [(c["lr"], c["gamma"], c["target_period"]) for c in full.for_task(t).sweep] == [
