@@ -23,7 +23,7 @@ against the goal's x, and which one-step model predicts it:
 """
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import jax
@@ -81,7 +81,9 @@ def held_distance(x, goal):
 class Method:
     name: str
     model: object
-    score: Callable
+    # not part of equality / hash: a method re-scored by `scored` shares the compiled observation of the original
+    # (`train_manip.make_observe` is cached per method), which the score never reads
+    score: Callable = field(compare=False)
     features: Callable  # (rgb uint8, depth uint16 mm, state f32) with any leading dims -> x
     valid: Callable  # (x, state f32) -> bool[..., 90]
 

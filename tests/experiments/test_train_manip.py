@@ -120,6 +120,7 @@ def test_held_score_reads_only_the_goals_held_relations():
     np.testing.assert_allclose(np.asarray(M.squared_distance(x, goal)), [0.5625 + 1.0, 0.0625 + 0.04], rtol=1e-6)
     exact = M.make("VFS exact")
     assert M.scored(exact, "mse") is exact and M.scored(exact, "held").score is M.held_distance
+    assert hash(M.scored(exact, "held")) == hash(exact)  # one compiled observation for both scores
     with pytest.raises(ValueError, match="applies to VFS, VFS exact, VFS gated, not 'Oracle State'"):
         M.scored(M.make("Oracle State"), "held")
     with pytest.raises(ValueError, match="score must be one of"):
