@@ -149,7 +149,8 @@ def _stopped(rows) -> str:
     if not early:
         return ""
     rule = early[0][1].get("stop") or {}
-    return ("\nStopped early by the preset's rule (`vfs_jax.rl.plateau`: every seed at >= "
+    who = "every seed of one config" if rule.get("scope") == "config" else "every seed"
+    return (f"\nStopped early by the preset's rule (`vfs_jax.rl.plateau`: {who} at >= "
             f"{rule.get('success')} on the learning-curve layouts at {rule.get('patience')} evaluations in a row after "
             "epsilon's decay): " + "; ".join(f"{t} after {r['chunks_trained']} of {r['chunks']} chunks"
                                             for t, r in early) + ".\n")

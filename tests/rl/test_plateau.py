@@ -65,3 +65,5 @@ def test_the_table_names_the_rows_the_rule_stopped():
     line = _stopped(rows)
     assert "A after 10 of 20 chunks" in line and "B" not in line and "C" not in line and ">= 0.95" in line
     assert _stopped({"B": rows["B"], "C": rows["C"]}) == ""
+    swept = {"A": {**rows["A"], "stop": {"success": 0.95, "patience": 3, "scope": "config"}}}
+    assert "every seed of one config at >= 0.95" in _stopped(swept) and "every seed at" in line
