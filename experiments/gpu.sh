@@ -33,11 +33,16 @@
 #   "runs/skills/cpu"]): REPRS (default curl raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65; NAME:DIM for the size
 #   ablation), one after another until WALL_S (default 560) seconds from the start; checkpoints in runs/gpu_s32 on
 #   the machine, so the same command on a warm machine resumes where the last call stopped and skips what finished
+# PART s33 (issues 13, 17): `train_maze --preset full` over the carried cpu-preset skills with its eight tasks as
+#   ${JOBS:-8} concurrent processes on the one GPU (`--jobs`, experiments/maze_jobs.py: issue 13's 10-min goal), its
+#   per-task logs copied to $OUT/maze_full_jobs_logs; then, in the time left, the `cpu`-preset baseline rows of REPRS
+#   (default raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65) with ${JOBS_REPR:-6} jobs each, until WALL_S (default
+#   570) seconds from the start; checkpoints in runs/gpu_s33 on the machine (a second call on a warm machine resumes)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32|s33) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32, s33" >&2; exit 2 ;; esac
 t_start=$(date +%s)
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
@@ -118,6 +123,26 @@ case $part in
       step "$t" experiments.train_maze --preset cpu --repr "$r" --repr-dim "$d" --skills "$sk" --out runs/gpu_s32 \
         --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
         && ! grep -q '"partial": true' "$out/maze_cpu/$name/table1.json" && touch "runs/gpu_s32/done_$name"
+    done ;;
+  s33)
+    sk=${SKILLS:-runs/skills/cpu}
+    left() { echo $(( t_start + ${WALL_S:-570} - $(date +%s) )); }
+    mkdir -p runs/gpu_s33
+    if [ ! -e runs/gpu_s33/done_vfs ]; then
+      step "$(left)" experiments.train_maze --preset full --skills "$sk" --jobs "${JOBS:-8}" --out runs/gpu_s33/vfs \
+        --results "$out/maze_full_jobs" && [ -e "$out/maze_full_jobs/jobs.json" ] \
+        && ! grep -q '"rc": [^0]' "$out/maze_full_jobs/jobs.json" && touch runs/gpu_s33/done_vfs
+      mkdir -p "$out/maze_full_jobs_logs" && cp runs/gpu_s33/vfs/*/jobs/*.log "$out/maze_full_jobs_logs/" 2>/dev/null
+    fi
+    for rd in ${REPRS:-raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65}; do
+      r=${rd%%:*}; d=13; [ "$r" != "$rd" ] && d=${rd#*:}
+      name=${r/+/_}$([ "$d" = 13 ] || echo "_$d")
+      [ -e "runs/gpu_s33/done_$name" ] && continue
+      t=$(left); [ "$t" -lt 90 ] && { echo "s33: $t s left, $name not started" | tee -a "$log"; break; }
+      step "$t" experiments.train_maze --preset cpu --repr "$r" --repr-dim "$d" --skills "$sk" --jobs "${JOBS_REPR:-6}" \
+        --out "runs/gpu_s33/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/jobs.json" ] \
+        && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" && touch "runs/gpu_s33/done_$name"
+      mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s33/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
     done ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"

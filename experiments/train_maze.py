@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 import envs.maze as M
+from experiments import maze_jobs
 from experiments import maze_reprs as R
 from experiments import runinfo
 from experiments.maze_tables import NOOP_EVAL, merged_rows, write_outputs
@@ -476,10 +477,16 @@ def main(argv=None):
                          "reads >= SUCCESS on the learning-curve layouts at PATIENCE evaluations in a row after "
                          "epsilon's decay (vfs_jax/rl/plateau.py); off: train every chunk; default: the preset's "
                          "(cpu 0.95:3, full 0.95:3:config; smoke off)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="run the tasks as this many concurrent processes on the same device(s), one task each, "
+                         "longest first (experiments/maze_jobs.py; logs in <out>/jobs/; for a GPU, which one task "
+                         "leaves idle between its small kernels)")
     ap.add_argument("--devices", type=int, default=None,
                     help="local devices to spread the runs and each run's env groups (DDQNConfig.env_shards) over "
                          "(default: all)")
     a = ap.parse_args(argv)
+    if a.jobs > 1:
+        maze_jobs.lean_parent()
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     try:
         rep = R.Repr(a.repr, a.repr_dim)
@@ -491,6 +498,8 @@ def main(argv=None):
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, updates_per_iter=1, batch_size=64))
     a.critics, a.critic_gate = skill_defaults(rep, a.critics, a.critic_gate)
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
+    if a.jobs < 1:
+        raise SystemExit(f"--jobs must be >= 1, got {a.jobs}")
     bad = [t for t in tasks if t not in TABLE1]
     if bad:
         raise SystemExit(f"--tasks: unknown {bad}; valid: {', '.join(TABLE1)}")
@@ -572,6 +581,15 @@ def main(argv=None):
           file=sys.stderr)
 
     meta.update(seeds=preset.seeds, layouts=preset.layouts)
+    if a.jobs > 1 and len(tasks) > 1:  # the skills and encoder are in place: the children only read them
+        order = maze_jobs.longest_first(tasks, lambda t: preset.for_task(t).chunks)
+        summary = maze_jobs.run_jobs(args, order, a.jobs, out / "jobs", meta["backend"])
+        print(f"jobs: {len(tasks)} tasks in {summary['wall_s'] / 60:.1f} min with {a.jobs} at once; "
+              f"{maze_jobs.record(results, summary, meta)}", file=sys.stderr)
+        failed = [t for t, r in summary["tasks"].items() if r["rc"] != 0]
+        if failed:
+            raise SystemExit(f"--jobs: {', '.join(failed)} failed; their logs are in {out / 'jobs'} (re-run to resume)")
+        return maze_jobs.tables(results)
     table1, table2, sweep_log, curves = {}, {}, {}, {}  # this call's rows
     for task in tasks:
         tr = TaskRun(preset, task, out, base_seed=0, devices=a.devices, critics=a.critics, policies=a.policies,
@@ -603,12 +621,13 @@ def main(argv=None):
                 lib = tr.trainer.library
                 names = [sk.name for sk, ok in zip(lib, available(lib, M.make(t).objects), strict=True) if ok]
                 table2[t].update(skills="target", allowed=names, run=table1[task]["run"])
-        t1, t2, sweeps, all_curves = merged_rows(results, meta, tasks, table1, table2, sweep_log, curves)
-        meta["wall_s"] = time.perf_counter() - t_start
         last = task == tasks[-1]
-        # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
-        write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, t1, t2,
-                      sweeps, all_curves)
+        with maze_jobs.table_lock(results):  # other calls (`--jobs` children) may write the same tables
+            t1, t2, sweeps, all_curves = merged_rows(results, meta, tasks, table1, table2, sweep_log, curves)
+            meta["wall_s"] = time.perf_counter() - t_start
+            # until the last task, tables go to <results>/partial: an interrupted run never replaces finished tables
+            write_outputs(results if last else results / "partial", {**meta, "partial": not last}, preset, t1, t2,
+                          sweeps, all_curves)
         del tr
         if not last:  # room for the next task's programs (after the last, the caller may still use the caches)
             release_compiled()
