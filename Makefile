@@ -33,9 +33,10 @@ train-skills: $(STAMP)
 	$(BIN)/python -m experiments.train_skills $(if $(PRESET),--preset $(PRESET),)
 
 # VFS + DDQN on the maze tasks over the learned critics and GoTo skills (trained first when runs/skills/<preset> has
-# none): the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides)
+# none): the cpu preset on a CPU host, full on a GPU (PRESET=smoke|cpu|full overrides; JOBS=N runs the tasks as N
+# concurrent processes, for a GPU)
 train-maze: $(STAMP)
-	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),) $(if $(REPR),--repr $(REPR),)
+	$(BIN)/python -m experiments.train_maze $(if $(PRESET),--preset $(PRESET),) $(if $(REPR),--repr $(REPR),) $(if $(JOBS),--jobs $(JOBS),)
 	$(if $(BASELINES),$(MAKE) train-baselines,)
 
 # Representation baselines (issue 17): the same DDQN and skills over AE, CPC (offline encoders, trained
