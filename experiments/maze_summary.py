@@ -37,7 +37,8 @@ def _label(meta) -> tuple[str, str]:
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
     if not rep.with_z:
         skills = f"{p} policies"
-    mask = ", ablation: action mask" if meta.get("action_mask") else ""
+    mask = (", ablation: action mask" if meta.get("action_mask") else "") + (
+        ", variant: no-op targets" if meta.get("noop_targets") else "")
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

@@ -466,6 +466,9 @@ def main(argv=None):
     ap.add_argument("--action-mask", action="store_true",
                     help="ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                          "not-runnable threshold (the paper's Q-net sees no mask)")
+    ap.add_argument("--noop-targets", action="store_true",
+                    help="each sampled state also trains Q of every skill the critic gate stops there on its exact "
+                         "outcome, a one-step no-op (DDQNConfig.noop_targets; needs the critic gate; labelled apart)")
     ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
                     help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
                          "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
@@ -534,13 +537,19 @@ def main(argv=None):
         if not rep.with_z or rep.online:
             raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
+    if a.noop_targets:
+        if not a.critic_gate:
+            raise SystemExit("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
+                             "the gate is what makes a skill's outcome an exact one-step no-op")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_targets=True))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
     if rep.online and a.critic_gate:
         raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
                          "for an encoder trained with the DDQN")
-    sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "") if x)
+    sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
+                               "noop-targets" if a.noop_targets else "") if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
@@ -571,7 +580,8 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "explore_noop": preset.ddqn.explore_noop,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "noop_targets": a.noop_targets,
+            "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,
             "repr_dir": repr_dir or None, "skills_train_s": skills_s,

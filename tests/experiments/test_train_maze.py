@@ -280,6 +280,22 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
 
 
+def test_noop_targets_variant_is_labelled_kept_apart_and_refused_without_the_gate(tmp_path):
+    from experiments import maze_summary
+    from experiments.maze_tables import other_kind, row_note
+    from vfs_jax.run import write_json
+
+    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "noop_targets": True}
+    assert "Variant: each sampled state" in row_note(meta) and "Variant" not in row_note({**meta, "noop_targets": False})
+    assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, variant: no-op targets)"
+    with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
+        T.main(["--preset", "smoke", "--noop-targets", "--no-critic-gate"])
+    with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
+        T.main(["--preset", "smoke", "--repr", "vfs+vae", "--noop-targets"])  # an online encoder: no gate
+    write_json(tmp_path / "table1.json", {"preset": "cpu", "rows": {}})  # the default run's tables stay apart
+    assert "noop_targets" in other_kind(tmp_path, {"preset": "cpu", "noop_targets": True})
+
+
 def test_the_default_is_the_learned_vfs_gated_by_its_critics():
     """No --critics / --critic-gate: learned critics, gated, wherever Z(s) is read; a baseline keeps the oracle
     (unused) and no gate; an online encoder beside Z(s) gets no gate (its replay holds observations)."""

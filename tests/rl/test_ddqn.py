@@ -259,3 +259,38 @@ def test_action_mask_acts_and_bootstraps_only_over_skills_above_their_threshold(
     hp = hparams(gamma=0.9)
     ts, m = jax.jit(tr.chunk)(tr.init(jax.random.PRNGKey(0), hp), hp)  # the masked target trains
     assert int(m["updates"]) > 0 and np.isfinite(float(m["loss"]))
+
+
+def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_computed():
+    """`noop_targets`: the loss is the mean over the batch's transitions and, per sampled z, one transition
+    (z, o, r = 0, z' = z) for every skill o the gate stops at z, each with the Double-DQN target gamma * Q_target(z,
+    argmax Q_online(z)); it needs the critic gate. (`train_maze --noop-targets` runs it in the compiled chunk.)"""
+    env = M.make("MultiRoom-N2-S4")
+    embed = OracleCritics(LIB)
+    with pytest.raises(ValueError, match="noop_targets needs critic_gate"):
+        Trainer(dataclasses.replace(TINY, noop_targets=True), env, embed, OraclePolicy(LIB), LIB)
+    cfg = dataclasses.replace(TINY, critic_gate=True, noop_targets=True)
+    lo = (0.0,) * len(LIB)
+    tr = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    plain = Trainer(dataclasses.replace(cfg, noop_targets=False), env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    z = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(env.reset_batch(jax.random.PRNGKey(5), 6)))
+    z2 = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(env.reset_batch(jax.random.PRNGKey(6), 6)))
+    batch = {"z": z, "a": jnp.arange(6, dtype=jnp.int32), "r": jnp.asarray([0, 1, 0, 0, 1, 0], jnp.float32), "z2": z2,
+             "term": jnp.asarray([0, 1, 0, 0, 0, 0], bool), "trunc": jnp.zeros(6, bool), "k": jnp.full(6, 3, jnp.int32)}
+    params = tr.qnet.init(jax.random.PRNGKey(7), z)
+    target = tr.qnet.init(jax.random.PRNGKey(8), z)
+    g = 0.9
+    qo, qt = (np.asarray(tr.qnet.apply(p, z), np.float64) for p in (params, target))
+    qo2, qt2 = (np.asarray(tr.qnet.apply(p, z2), np.float64) for p in (params, target))
+    b = np.arange(6)
+    y = np.asarray(batch["r"]) + g * (1 - np.asarray(batch["term"])) * qt2[b, qo2.argmax(1)]
+    real = 0.5 * (qo[b, np.asarray(batch["a"])] - y) ** 2
+    gated = np.asarray(z) <= 0.0
+    assert gated.any() and (~gated).any()
+    y0 = g * qt[b, qo.argmax(1)]
+    synth = 0.5 * (qo - y0[:, None]) ** 2
+    want = (real.sum() + synth[gated].sum()) / (6 + gated.sum())
+    np.testing.assert_allclose(float(jax.jit(tr.loss)(params, target, batch, g)[0]), want, rtol=1e-5)
+    np.testing.assert_allclose(float(plain.loss(params, target, batch, g)[0]), real.mean(), rtol=1e-5)
+    grads = jax.grad(lambda p: tr.loss(p, target, batch, g)[0])(params)  # the synthetic targets train Q too
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(grads))

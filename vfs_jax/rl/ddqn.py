@@ -66,6 +66,8 @@ class DDQNConfig:
     # (0 without it): `Trainer.runnable`
     n_step: int = 1  # 1: the paper's one-step DDQN target; n > 1: n-step returns over decisions (docs)
     critic_gate: bool = False  # a skill whose V_hat <= its threshold `Trainer.gate_lo` is a one-step no-op
+    noop_targets: bool = False  # with critic_gate: each sampled state also trains Q(z, o) of every skill o the gate
+    # stops there on its exact outcome (z' = z, r = 0, one decision), as if those no-ops were in the batch
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
     env_shards: int = 1  # env groups, each with its own envs, layout pool and replay, sampled batch_size /
     # env_shards at a time: the unit the env axis is split into over devices (`vfs_jax.shard`)
@@ -189,6 +191,9 @@ class Trainer:
         if self.online and (self.cfg.critic_gate or self.cfg.action_mask):
             raise ValueError("Trainer: DDQNConfig.critic_gate and action_mask read Z(s); an online encoder "
                              f"({type(self.embed).__name__}) has no skill values")
+        if self.cfg.noop_targets and not self.cfg.critic_gate:
+            raise ValueError("Trainer: DDQNConfig.noop_targets needs critic_gate (the gate is what makes a skill's "
+                             "outcome an exact one-step no-op)")
         if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
@@ -337,9 +342,25 @@ class Trainer:
         err = q_sa - jax.lax.stop_gradient(y)
         per = 0.5 * err ** 2 if c.loss == "mse" else optax.huber_loss(err)
         loss = per.mean()
+        if c.noop_targets:
+            loss = self._with_noop_targets(params, target, batch["z"], q, per, gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
+
+    def _with_noop_targets(self, params, target, z, q, per, gamma):
+        """The TD loss over the batch's transitions and, for each sampled z, one synthetic transition per skill the
+        critic gate stops at z (`noop_targets`): its outcome is known exactly (z' = z, r = 0, not terminated, one
+        decision), so its Double-DQN target is the discounted value of z itself. The mean is over real and
+        synthetic transitions alike."""
+        gated = ~self._above_gate(z)  # [B, k]
+        one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
+        y0 = ddqn_targets(self.q_values(params, z), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
+                          jnp.zeros(z.shape[:1], bool), self.runnable(z))
+        err0 = q - jax.lax.stop_gradient(y0)[:, None]
+        per0 = 0.5 * err0 ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err0)
+        n = per.shape[0] + gated.sum()
+        return (per.sum() + jnp.where(gated, per0, 0.0).sum()) / n
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
