@@ -262,9 +262,9 @@ def test_action_mask_acts_and_bootstraps_only_over_skills_above_their_threshold(
 
 
 def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_computed():
-    """`noop_targets`: the loss is the mean over the batch's transitions and, per sampled z, one transition
-    (z, o, r = 0, z' = z) for every skill o the gate stops at z, each with the Double-DQN target gamma * Q_target(z,
-    argmax Q_online(z)); it needs the critic gate. (`train_maze --noop-targets` runs it in the compiled chunk.)"""
+    """`noop_targets`: the loss is the mean over the batch's transitions plus the mean over one transition
+    (z, o, r = 0, z' = z) for every skill o the gate stops at a sampled z, each with the Double-DQN target
+    gamma * Q_target(z, argmax Q_online(z)); it needs the critic gate. (`train_maze --noop-targets` runs it in the compiled chunk.)"""
     env = M.make("MultiRoom-N2-S4")
     embed = OracleCritics(LIB)
     with pytest.raises(ValueError, match="noop_targets needs critic_gate"):
@@ -289,7 +289,7 @@ def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_comput
     assert gated.any() and (~gated).any()
     y0 = g * qt[b, qo.argmax(1)]
     synth = 0.5 * (qo - y0[:, None]) ** 2
-    want = (real.sum() + synth[gated].sum()) / (6 + gated.sum())
+    want = real.mean() + synth[gated].mean()
     np.testing.assert_allclose(float(jax.jit(tr.loss)(params, target, batch, g)[0]), want, rtol=1e-5)
     np.testing.assert_allclose(float(plain.loss(params, target, batch, g)[0]), real.mean(), rtol=1e-5)
     grads = jax.grad(lambda p: tr.loss(p, target, batch, g)[0])(params)  # the synthetic targets train Q too

@@ -349,18 +349,18 @@ class Trainer:
         return loss, q_sa.mean()
 
     def _with_noop_targets(self, params, target, z, q, per, gamma):
-        """The TD loss over the batch's transitions and, for each sampled z, one synthetic transition per skill the
-        critic gate stops at z (`noop_targets`): its outcome is known exactly (z' = z, r = 0, not terminated, one
-        decision), so its Double-DQN target is the discounted value of z itself. The mean is over real and
-        synthetic transitions alike."""
+        """The TD loss over the batch's transitions plus, for each sampled z, the loss of one synthetic transition per
+        skill the critic gate stops at z (`noop_targets`): its outcome is known exactly (z' = z, r = 0, not
+        terminated, one decision), so its Double-DQN target is the discounted value of z itself. Each part is its
+        own mean: averaged together, the ~8 gated skills of a state outweighed the real transition 8 to 1 and KC7
+        hardly learned in 40 chunks (session 33)."""
         gated = ~self._above_gate(z)  # [B, k]
         one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
         y0 = ddqn_targets(self.q_values(params, z), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
                           jnp.zeros(z.shape[:1], bool), self.runnable(z))
         err0 = q - jax.lax.stop_gradient(y0)[:, None]
         per0 = 0.5 * err0 ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err0)
-        n = per.shape[0] + gated.sum()
-        return (per.sum() + jnp.where(gated, per0, 0.0).sum()) / n
+        return per.mean() + jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
