@@ -112,11 +112,12 @@ def run_jobs(argv, tasks, jobs: int, logs: pathlib.Path, backend: str, module: s
                 done[task] = {"rc": p.returncode, "wall_s": time.perf_counter() - start, "log": str(log),
                               "started_s": start - t0}
                 bar.update(1)
-                said = _last_line(log, task) if p.returncode == 0 else f"{task}: FAILED (exit {p.returncode}), see {log}"
-                tqdm.write(said or f"{task}: done", file=sys.stderr)
+                said = (_last_line(log, task) or f"{task}: done") if p.returncode == 0 else (
+                    f"{task}: FAILED (exit {p.returncode}), see {log}")
+                tqdm.write(said, file=sys.stderr)
             time.sleep(poll_s)
     except KeyboardInterrupt:
-        for p, f, _ in running.values():
+        for p, _, _ in running.values():
             p.terminate()
         for p, f, _ in running.values():
             p.wait()

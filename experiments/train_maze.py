@@ -30,9 +30,8 @@ import numpy as np
 from tqdm import tqdm
 
 import envs.maze as M
-from experiments import maze_jobs
+from experiments import maze_jobs, runinfo
 from experiments import maze_reprs as R
-from experiments import runinfo
 from experiments.maze_tables import NOOP_EVAL, merged_rows, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics

@@ -2,7 +2,6 @@
 failures reported by task, and (slow) a 2-job call equal to the same call run task after task."""
 
 import json
-import sys
 import threading
 import time
 

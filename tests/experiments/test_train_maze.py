@@ -286,7 +286,8 @@ def test_noop_targets_variant_is_labelled_kept_apart_and_refused_without_the_gat
     from vfs_jax.run import write_json
 
     meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "noop_targets": True}
-    assert "Variant: each sampled state" in row_note(meta) and "Variant" not in row_note({**meta, "noop_targets": False})
+    assert "Variant: each sampled state" in row_note(meta)
+    assert "Variant" not in row_note({**meta, "noop_targets": False})
     assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, variant: no-op targets)"
     with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
         T.main(["--preset", "smoke", "--noop-targets", "--no-critic-gate"])

@@ -264,7 +264,8 @@ def test_action_mask_acts_and_bootstraps_only_over_skills_above_their_threshold(
 def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_computed():
     """`noop_targets`: the loss is the mean over the batch's transitions plus the mean over one transition
     (z, o, r = 0, z' = z) for every skill o the gate stops at a sampled z, each with the Double-DQN target
-    gamma * Q_target(z, argmax Q_online(z)); it needs the critic gate. (`train_maze --noop-targets` runs it in the compiled chunk.)"""
+    gamma * Q_target(z, argmax Q_online(z)); it needs the critic gate. (`train_maze --noop-targets` runs it in the
+    compiled chunk.)"""
     env = M.make("MultiRoom-N2-S4")
     embed = OracleCritics(LIB)
     with pytest.raises(ValueError, match="noop_targets needs critic_gate"):
@@ -273,8 +274,9 @@ def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_comput
     lo = (0.0,) * len(LIB)
     tr = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
     plain = Trainer(dataclasses.replace(cfg, noop_targets=False), env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
-    z = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(env.reset_batch(jax.random.PRNGKey(5), 6)))
-    z2 = embed((), __import__("vfs_jax.vfs", fromlist=["skill_obs"]).skill_obs(env.reset_batch(jax.random.PRNGKey(6), 6)))
+    from vfs_jax.vfs import skill_obs
+
+    z, z2 = (embed((), skill_obs(env.reset_batch(jax.random.PRNGKey(k), 6))) for k in (5, 6))
     batch = {"z": z, "a": jnp.arange(6, dtype=jnp.int32), "r": jnp.asarray([0, 1, 0, 0, 1, 0], jnp.float32), "z2": z2,
              "term": jnp.asarray([0, 1, 0, 0, 0, 0], bool), "trunc": jnp.zeros(6, bool), "k": jnp.full(6, 3, jnp.int32)}
     params = tr.qnet.init(jax.random.PRNGKey(7), z)
