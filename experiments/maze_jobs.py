@@ -102,13 +102,12 @@ def run_jobs(argv, tasks, jobs: int, logs: pathlib.Path, backend: str, module: s
                 f = open(log, "w")
                 p = subprocess.Popen([sys.executable, "-m", module, *child_argv(argv, task)], stdout=f,
                                      stderr=subprocess.STDOUT, env=env)
-                running[task] = (p, f, time.perf_counter())
-            for task, (p, f, start) in list(running.items()):
+                running[task] = (p, f, time.perf_counter(), log)
+            for task, (p, f, start, log) in list(running.items()):
                 if p.poll() is None:
                     continue
                 f.close()
                 del running[task]
-                log = logs / f"{task}.log"
                 done[task] = {"rc": p.returncode, "wall_s": time.perf_counter() - start, "log": str(log),
                               "started_s": start - t0}
                 bar.update(1)
@@ -117,9 +116,9 @@ def run_jobs(argv, tasks, jobs: int, logs: pathlib.Path, backend: str, module: s
                 tqdm.write(said, file=sys.stderr)
             time.sleep(poll_s)
     except KeyboardInterrupt:
-        for p, _, _ in running.values():
+        for p, *_ in running.values():
             p.terminate()
-        for p, f, _ in running.values():
+        for p, f, *_ in running.values():
             p.wait()
             f.close()
         raise

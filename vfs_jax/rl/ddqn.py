@@ -339,27 +339,30 @@ class Trainer:
         mask = self.runnable(batch["z2"])
         y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_values(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
-        err = q_sa - jax.lax.stop_gradient(y)
-        per = 0.5 * err ** 2 if c.loss == "mse" else optax.huber_loss(err)
+        per = self._per_error(q_sa - jax.lax.stop_gradient(y))
         loss = per.mean()
         if c.noop_targets:
-            loss = self._with_noop_targets(params, target, batch["z"], q, per, gamma)
+            loss = self._with_noop_targets(target, batch["z"], q, per, gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
 
-    def _with_noop_targets(self, params, target, z, q, per, gamma):
+    def _per_error(self, err):
+        """The loss of each TD error: squared (the paper's) or Huber (`DDQNConfig.loss`)."""
+        return 0.5 * err ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err)
+
+    def _with_noop_targets(self, target, z, q, per, gamma):
         """The TD loss over the batch's transitions plus, for each sampled z, the loss of one synthetic transition per
         skill the critic gate stops at z (`noop_targets`): its outcome is known exactly (z' = z, r = 0, not
         terminated, one decision), so its Double-DQN target is the discounted value of z itself. Each part is its
         own mean: averaged together, the ~8 gated skills of a state outweighed the real transition 8 to 1 and KC7
-        hardly learned in 40 chunks (session 33)."""
+        hardly learned in 40 chunks (session 33). `q` is the online Q(z, .) the TD loss already computed: its argmax
+        picks the action the target net values."""
         gated = ~self._above_gate(z)  # [B, k]
         one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
-        y0 = ddqn_targets(self.q_values(params, z), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
+        y0 = ddqn_targets(jax.lax.stop_gradient(q), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
                           jnp.zeros(z.shape[:1], bool), self.runnable(z))
-        err0 = q - jax.lax.stop_gradient(y0)[:, None]
-        per0 = 0.5 * err0 ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err0)
+        per0 = self._per_error(q - jax.lax.stop_gradient(y0)[:, None])
         return per.mean() + jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
 
     def _update(self, ts: TrainState, hp: HParams, key):
