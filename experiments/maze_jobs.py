@@ -3,8 +3,10 @@
 A task's DDQN chunk is a long chain of small kernels (skill loops of up to tau steps inside `lax.scan`), so one
 process leaves a GPU idle between them and while it compiles; other tasks' processes fill those gaps. Each child
 is the same command with `--tasks <task> --jobs 1`: its checkpoints are its own (`<out>/<task>`), and it merges
-its rows into the shared tables under `table_lock`. On a GPU each child gets an equal share of the device memory
-(`XLA_PYTHON_CLIENT_MEM_FRACTION`, unless set). On the 2-core CPU, jobs only share the cores.
+its rows into the shared tables under `table_lock`. On a GPU each child allocates on demand, capped at an equal
+share of the device memory (`XLA_PYTHON_CLIENT_MEM_FRACTION`, unless set): eight children preallocating 0.9 / 8
+each ran out of memory creating their cuBLAS handles (session 34, one H200). On the 2-core CPU, jobs only share
+the cores.
 """
 
 import contextlib
@@ -56,12 +58,15 @@ def lean_parent() -> None:
 
 
 def child_env(jobs: int, backend: str) -> dict:
-    """The environment of a child: on an accelerator each of the `jobs` processes preallocates an equal share."""
+    """The environment of a child: on an accelerator each of the `jobs` processes allocates on demand, up to an
+    equal share of the memory (the caller's own settings win); the runtime's memory outside that pool (contexts,
+    cuBLAS handles, autotuning buffers) then still finds room."""
     env = dict(os.environ)
     if env.pop(PARENT_FLAG, None):  # the parent's own setting, not the caller's
         env.pop("XLA_PYTHON_CLIENT_PREALLOCATE", None)
-    if backend != "cpu" and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in env:
-        env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / jobs:.3f}"
+    if backend != "cpu":
+        env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+        env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / jobs:.3f}")
     return env
 
 

@@ -20,7 +20,7 @@ def test_longest_tasks_start_first_and_ties_keep_their_order():
     assert J.longest_first(["a", "b", "c", "d"], chunks.get) == ["b", "d", "c", "a"]
 
 
-def test_each_child_preallocates_a_share_of_an_accelerator_but_not_on_the_cpu(monkeypatch):
+def test_each_child_is_capped_at_a_share_of_an_accelerator_but_not_on_the_cpu(monkeypatch):
     monkeypatch.delenv("XLA_PYTHON_CLIENT_MEM_FRACTION", raising=False)
     assert J.child_env(4, "gpu")["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.225"
     assert "XLA_PYTHON_CLIENT_MEM_FRACTION" not in J.child_env(4, "cpu")
@@ -28,7 +28,7 @@ def test_each_child_preallocates_a_share_of_an_accelerator_but_not_on_the_cpu(mo
     assert J.child_env(4, "gpu")["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.5"
 
 
-def test_the_parent_allocates_on_demand_and_its_children_preallocate_unless_the_caller_chose(monkeypatch):
+def test_the_parent_and_its_accelerator_children_allocate_on_demand_unless_the_caller_chose(monkeypatch):
     for k in ("XLA_PYTHON_CLIENT_PREALLOCATE", J.PARENT_FLAG):  # recorded, so teardown undoes what lean_parent sets
         monkeypatch.setenv(k, "")
         monkeypatch.delenv(k)
@@ -37,7 +37,8 @@ def test_the_parent_allocates_on_demand_and_its_children_preallocate_unless_the_
 
     assert os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
     env = J.child_env(2, "gpu")
-    assert "XLA_PYTHON_CLIENT_PREALLOCATE" not in env and J.PARENT_FLAG not in env
+    assert env["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false" and J.PARENT_FLAG not in env
+    assert "XLA_PYTHON_CLIENT_PREALLOCATE" not in J.child_env(2, "cpu")  # the parent's flag stays with the parent
     monkeypatch.setenv("XLA_PYTHON_CLIENT_PREALLOCATE", "true")  # the caller's choice reaches the children
     monkeypatch.delenv(J.PARENT_FLAG)
     J.lean_parent()
