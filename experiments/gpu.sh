@@ -34,8 +34,8 @@
 #   ablation), one after another until WALL_S (default 560) seconds from the start; checkpoints in runs/gpu_s32 on
 #   the machine, so the same command on a warm machine resumes where the last call stopped and skips what finished
 # PART s33 (issues 13, 17): `train_maze --preset full` over the carried cpu-preset skills with its eight tasks as
-#   ${JOBS:-8} concurrent processes on the one GPU (`--jobs`, experiments/maze_jobs.py: issue 13's 10-min goal), its
-#   per-task logs copied to $OUT/maze_full_jobs_logs; then, in the time left, the `cpu`-preset baseline rows of REPRS
+#   ${JOBS:-1} concurrent processes on the one GPU (`--jobs`, experiments/maze_jobs.py: issue 13's 10-min goal; 8 jobs
+#   were no faster than one task at a time, session 34, results/gpu_s34), with --jobs > 1 its per-task logs copied to $OUT/maze_full_jobs_logs; then, in the time left, the `cpu`-preset baseline rows of REPRS
 #   (default raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65) with ${JOBS_REPR:-6} jobs each, until WALL_S (default
 #   570) seconds from the start; checkpoints in runs/gpu_s33 on the machine (a second call on a warm machine resumes)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
@@ -129,9 +129,10 @@ case $part in
     left() { echo $(( t_start + ${WALL_S:-570} - $(date +%s) )); }
     mkdir -p runs/gpu_s33
     if [ ! -e runs/gpu_s33/done_vfs ]; then
-      step "$(left)" experiments.train_maze --preset full --skills "$sk" --jobs "${JOBS:-8}" --out runs/gpu_s33/vfs \
-        --results "$out/maze_full_jobs" && [ -e "$out/maze_full_jobs/jobs.json" ] \
-        && ! grep -q '"rc": [^0]' "$out/maze_full_jobs/jobs.json" && touch runs/gpu_s33/done_vfs
+      step "$(left)" experiments.train_maze --preset full --skills "$sk" --jobs "${JOBS:-1}" --out runs/gpu_s33/vfs \
+        --results "$out/maze_full_jobs"
+      python3 -c "import json,sys; sys.exit(len(json.load(open('$out/maze_full_jobs/table1.json'))['rows']) < 8)" \
+        2>/dev/null && touch runs/gpu_s33/done_vfs
       mkdir -p "$out/maze_full_jobs_logs" && cp runs/gpu_s33/vfs/*/jobs/*.log "$out/maze_full_jobs_logs/" 2>/dev/null
     fi
     for rd in ${REPRS:-raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65}; do

@@ -5,8 +5,9 @@ process leaves a GPU idle between them and while it compiles; other tasks' proce
 is the same command with `--tasks <task> --jobs 1`: its checkpoints are its own (`<out>/<task>`), and it merges
 its rows into the shared tables under `table_lock`. On a GPU each child allocates on demand, capped at an equal
 share of the device memory (`XLA_PYTHON_CLIENT_MEM_FRACTION`, unless set): eight children preallocating 0.9 / 8
-each ran out of memory creating their cuBLAS handles (session 34, one H200). On the 2-core CPU, jobs only share
-the cores.
+each ran out of memory creating their cuBLAS handles (session 34, one H200). Measured there on the full preset,
+eight jobs ran each chunk 7-10x slower than one task alone: no faster in all (results/gpu_s34/README.md). On the
+2-core CPU, jobs only share the cores.
 """
 
 import contextlib
