@@ -38,7 +38,8 @@ def _label(meta) -> tuple[str, str]:
     if not rep.with_z:
         skills = f"{p} policies"
     mask = (", ablation: action mask" if meta.get("action_mask") else "") + (
-        ", variant: no-op targets" if meta.get("noop_targets") else "")
+        ", variant: no-op targets" if meta.get("noop_targets") else "") + (
+        f" + augmented {meta['noop_augment']:g}" if meta.get("noop_augment") else "")
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

@@ -468,6 +468,10 @@ def main(argv=None):
     ap.add_argument("--noop-targets", action="store_true",
                     help="each sampled state also trains Q of every skill the critic gate stops there on its exact "
                          "outcome, a one-step no-op (DDQNConfig.noop_targets; needs the critic gate; labelled apart)")
+    ap.add_argument("--noop-augment", type=float, default=0.0, metavar="P",
+                    help="with --noop-targets: the same exact no-op targets also at a copy of each sampled state "
+                         "whose skill values are each, with probability P, redrawn below their gate "
+                         "(DDQNConfig.noop_augment; labelled apart)")
     ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
                     help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
                          "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
@@ -541,6 +545,11 @@ def main(argv=None):
             raise SystemExit("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
                              "the gate is what makes a skill's outcome an exact one-step no-op")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_targets=True))
+    if a.noop_augment:
+        if not a.noop_targets or not 0.0 < a.noop_augment < 1.0:
+            raise SystemExit(f"--noop-augment needs --noop-targets and a probability in (0, 1), got "
+                             f"{a.noop_augment}{'' if a.noop_targets else ' without --noop-targets'}")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_augment=a.noop_augment))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
@@ -548,7 +557,8 @@ def main(argv=None):
         raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
                          "for an encoder trained with the DDQN")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
-                               "noop-targets" if a.noop_targets else "") if x)
+                               "noop-targets" if a.noop_targets else "",
+                               f"aug{a.noop_augment:g}" if a.noop_augment else "") if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
@@ -580,6 +590,7 @@ def main(argv=None):
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
             "critic_gate": a.critic_gate, "action_mask": a.action_mask, "noop_targets": a.noop_targets,
+            "noop_augment": a.noop_augment,
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,

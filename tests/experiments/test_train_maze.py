@@ -295,6 +295,11 @@ def test_noop_targets_variant_is_labelled_kept_apart_and_refused_without_the_gat
         T.main(["--preset", "smoke", "--repr", "vfs+vae", "--noop-targets"])  # an online encoder: no gate
     write_json(tmp_path / "table1.json", {"preset": "cpu", "rows": {}})  # the default run's tables stay apart
     assert "noop_targets" in other_kind(tmp_path, {"preset": "cpu", "noop_targets": True})
+    assert "redrawn below its gate" in row_note({**meta, "noop_augment": 0.5})
+    assert maze_summary._label({**meta, "noop_augment": 0.5})[0].endswith("no-op targets + augmented 0.5)")
+    for bad in (["--noop-augment", "0.5"], ["--noop-targets", "--noop-augment", "1.5"]):
+        with pytest.raises(SystemExit, match="--noop-augment needs --noop-targets and a probability in"):
+            T.main(["--preset", "smoke", *bad])
 
 
 def test_the_default_is_the_learned_vfs_gated_by_its_critics():

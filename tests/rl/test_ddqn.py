@@ -296,3 +296,39 @@ def test_noop_targets_add_one_exact_no_op_transition_per_gated_skill_hand_comput
     np.testing.assert_allclose(float(plain.loss(params, target, batch, g)[0]), real.mean(), rtol=1e-5)
     grads = jax.grad(lambda p: tr.loss(p, target, batch, g)[0])(params)  # the synthetic targets train Q too
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(grads))
+
+
+def test_noop_augment_adds_the_exact_no_op_targets_at_a_copy_with_values_redrawn_below_the_gate():
+    """`noop_augment`: the loss gains the `noop_targets` term at z_aug, a copy of each sampled z whose skill values
+    are each, with probability p, redrawn in [0, gate): there the gate stops those skills too, so their outcome
+    is again an exact no-op. Checked by hand on a drawn copy; refused without noop_targets, outside [0, 1), or
+    without a key."""
+    with pytest.raises(ValueError, match="noop_augment needs noop_targets"):
+        dataclasses.replace(TINY, critic_gate=True, noop_augment=0.5)
+    with pytest.raises(ValueError, match=r"noop_augment must be in \[0, 1\)"):
+        dataclasses.replace(TINY, critic_gate=True, noop_targets=True, noop_augment=1.0)
+    env = M.make("MultiRoom-N2-S4")
+    embed = OracleCritics(LIB)
+    lo = tuple(0.05 + 0.01 * i for i in range(len(LIB)))
+    cfg = dataclasses.replace(TINY, critic_gate=True, noop_targets=True, noop_augment=0.5)
+    tr = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    base = Trainer(dataclasses.replace(cfg, noop_augment=0.0), env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    from vfs_jax.vfs import skill_obs
+
+    z, z2 = (embed((), skill_obs(env.reset_batch(jax.random.PRNGKey(k), 6))) for k in (5, 6))
+    batch = {"z": z, "a": jnp.arange(6, dtype=jnp.int32), "r": jnp.asarray([0, 1, 0, 0, 1, 0], jnp.float32), "z2": z2,
+             "term": jnp.asarray([0, 1, 0, 0, 0, 0], bool), "trunc": jnp.zeros(6, bool), "k": jnp.full(6, 3, jnp.int32)}
+    params, target = (tr.qnet.init(jax.random.PRNGKey(s), z) for s in (7, 8))
+    key, g = jax.random.PRNGKey(3), 0.9
+    z_aug = np.asarray(tr._gated_copy(z, jax.random.fold_in(key, 1)))
+    changed = z_aug != np.asarray(z)
+    assert changed.any() and (~changed).any()
+    assert (z_aug[changed] < np.broadcast_to(np.asarray(lo), z.shape)[changed]).all()  # each redrawn one is gated
+    qo, qt = (np.asarray(tr.qnet.apply(p, z_aug), np.float64) for p in (params, target))
+    gated = z_aug <= np.asarray(lo)
+    y0 = g * qt[np.arange(6), qo.argmax(1)]
+    extra = (0.5 * (qo - y0[:, None]) ** 2)[gated].mean()
+    got = float(jax.jit(tr.loss)(params, target, batch, g, key)[0])
+    np.testing.assert_allclose(got, float(base.loss(params, target, batch, g, key)[0]) + extra, rtol=1e-5)
+    with pytest.raises(ValueError, match="draws its states from `key`"):
+        tr.loss(params, target, batch, g)

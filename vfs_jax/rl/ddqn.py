@@ -68,6 +68,9 @@ class DDQNConfig:
     critic_gate: bool = False  # a skill whose V_hat <= its threshold `Trainer.gate_lo` is a one-step no-op
     noop_targets: bool = False  # with critic_gate: each sampled state also trains Q(z, o) of every skill o the gate
     # stops there on its exact outcome (z' = z, r = 0, one decision), as if those no-ops were in the batch
+    noop_augment: float = 0.0  # with noop_targets: the same exact targets also at a copy of each sampled z whose
+    # skill values are each, with this probability, redrawn below their gate (a skill made a no-op there): states
+    # the source task seldom shows, such as "no closed door left", which zero-shot MultiRoom does (docs)
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
     env_shards: int = 1  # env groups, each with its own envs, layout pool and replay, sampled batch_size /
     # env_shards at a time: the unit the env axis is split into over devices (`vfs_jax.shard`)
@@ -93,6 +96,11 @@ class DDQNConfig:
             raise ValueError(f"DDQNConfig.loss must be one of {LOSSES}, got {self.loss!r}")
         if not (self.hidden and all(isinstance(h, int) and h > 0 for h in self.hidden)):
             raise ValueError(f"DDQNConfig.hidden must be positive ints, got {self.hidden!r}")
+        if not 0.0 <= self.noop_augment < 1.0:
+            raise ValueError(f"DDQNConfig.noop_augment must be in [0, 1), got {self.noop_augment}")
+        if self.noop_augment and not self.noop_targets:
+            raise ValueError("DDQNConfig.noop_augment needs noop_targets (it adds their exact targets at "
+                             "augmented states)")
         if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
             raise ValueError(f"DDQNConfig needs 0 <= eps_end <= eps_start <= 1, got {self.eps_end}, {self.eps_start}")
 
@@ -342,7 +350,12 @@ class Trainer:
         per = self._per_error(q_sa - jax.lax.stop_gradient(y))
         loss = per.mean()
         if c.noop_targets:
-            loss = self._with_noop_targets(target, batch["z"], q, per, gamma)
+            loss = per.mean() + self._noop_loss(target, batch["z"], q, gamma)
+            if c.noop_augment:
+                if key is None:
+                    raise ValueError("Trainer.loss: DDQNConfig.noop_augment draws its states from `key`, got None")
+                z_aug = self._gated_copy(batch["z"], jax.random.fold_in(key, 1))
+                loss = loss + self._noop_loss(target, z_aug, self.q_values(params, z_aug), gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
@@ -351,19 +364,28 @@ class Trainer:
         """The loss of each TD error: squared (the paper's) or Huber (`DDQNConfig.loss`)."""
         return 0.5 * err ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err)
 
-    def _with_noop_targets(self, target, z, q, per, gamma):
-        """The TD loss over the batch's transitions plus, for each sampled z, the loss of one synthetic transition per
-        skill the critic gate stops at z (`noop_targets`): its outcome is known exactly (z' = z, r = 0, not
-        terminated, one decision), so its Double-DQN target is the discounted value of z itself. Each part is its
-        own mean: averaged together, the ~8 gated skills of a state outweighed the real transition 8 to 1 and KC7
-        hardly learned in 40 chunks (session 33). `q` is the online Q(z, .) the TD loss already computed: its argmax
-        picks the action the target net values."""
+    def _noop_loss(self, target, z, q, gamma):
+        """The mean loss of one synthetic transition per skill the critic gate stops at each z (`noop_targets`): its
+        outcome is known exactly (z' = z, r = 0, not terminated, one decision), so its Double-DQN target is the
+        discounted value of z itself. It is added to the TD loss as its own mean: averaged together, the ~8 gated
+        skills of a state outweighed the real transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33).
+        `q` is the online Q(z, .): its argmax picks the action the target net values."""
         gated = ~self._above_gate(z)  # [B, k]
         one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
         y0 = ddqn_targets(jax.lax.stop_gradient(q), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
                           jnp.zeros(z.shape[:1], bool), self.runnable(z))
         per0 = self._per_error(q - jax.lax.stop_gradient(y0)[:, None])
-        return per.mean() + jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
+        return jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
+
+    def _gated_copy(self, z, key):
+        """`noop_augment`'s states: z with each skill value, with probability `noop_augment`, redrawn uniformly
+        below its gate (so the gate stops that skill there, and the skill's outcome is again an exact no-op)."""
+        k = len(self.library)
+        k_pick, k_val = jax.random.split(key)
+        lo = jnp.zeros(k) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
+        pick = jax.random.bernoulli(k_pick, self.cfg.noop_augment, z[..., :k].shape)
+        below = jax.random.uniform(k_val, z[..., :k].shape) * lo
+        return z.at[..., :k].set(jnp.where(pick, below, z[..., :k]))
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
