@@ -98,7 +98,9 @@ def row_note(meta) -> str:
                  "outcome, a one-step no-op (`--noop-targets`; the Q-net still sees no mask).")
     if meta.get("noop_augment"):
         note += (f" The same targets also at a copy of each sampled state with each skill value, with probability "
-                 f"{meta['noop_augment']:g}, redrawn below its gate (`--noop-augment`).")
+                 f"{meta['noop_augment']:g}, redrawn below its gate (`--noop-augment`)"
+                 + (f", and each other, with probability {meta['noop_augment_up']:g}, redrawn in [gate, 1] "
+                    "(`--noop-augment-up`)" if meta.get("noop_augment_up") else "") + ".")
     return note
 
 
@@ -282,7 +284,7 @@ def main(argv=None):
 
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
 MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "noop_targets",
-              "noop_augment", "skills", "skills_fingerprint", "seeds")
+              "noop_augment", "noop_augment_up", "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -302,7 +304,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
     default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, "noop_targets": False,
-               "noop_augment": 0.0, "skills_fingerprint": None}
+               "noop_augment": 0.0, "noop_augment_up": 0.0, "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]

@@ -472,6 +472,9 @@ def main(argv=None):
                     help="with --noop-targets: the same exact no-op targets also at a copy of each sampled state "
                          "whose skill values are each, with probability P, redrawn below their gate "
                          "(DDQNConfig.noop_augment; labelled apart)")
+    ap.add_argument("--noop-augment-up", type=float, default=0.0, metavar="Q",
+                    help="with --noop-augment: each value of the copy not redrawn below its gate is, with "
+                         "probability Q, redrawn uniformly in [gate, 1] (DDQNConfig.noop_augment_up)")
     ap.add_argument("--schedule", default=None, metavar="CHUNKS:EPS_DECAY",
                     help="train every task of this call for CHUNKS chunks with epsilon decaying over EPS_DECAY "
                          "iterations (default: the preset's, e.g. cpu 20:1000, 60:6000 on the 7x7 KeyCorridors)")
@@ -550,6 +553,11 @@ def main(argv=None):
             raise SystemExit(f"--noop-augment needs --noop-targets and a probability in (0, 1), got "
                              f"{a.noop_augment}{'' if a.noop_targets else ' without --noop-targets'}")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_augment=a.noop_augment))
+    if a.noop_augment_up:
+        if not a.noop_augment or not 0.0 < a.noop_augment_up <= 1.0:
+            raise SystemExit(f"--noop-augment-up needs --noop-augment and a probability in (0, 1], got "
+                             f"{a.noop_augment_up}")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_augment_up=a.noop_augment_up))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
@@ -558,7 +566,8 @@ def main(argv=None):
                          "for an encoder trained with the DDQN")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
                                "noop-targets" if a.noop_targets else "",
-                               f"aug{a.noop_augment:g}" if a.noop_augment else "") if x)
+                               f"aug{a.noop_augment:g}" if a.noop_augment else "",
+                               f"up{a.noop_augment_up:g}" if a.noop_augment_up else "") if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":
@@ -590,7 +599,7 @@ def main(argv=None):
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
             "critic_gate": a.critic_gate, "action_mask": a.action_mask, "noop_targets": a.noop_targets,
-            "noop_augment": a.noop_augment,
+            "noop_augment": a.noop_augment, "noop_augment_up": a.noop_augment_up,
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,

@@ -332,3 +332,10 @@ def test_noop_augment_adds_the_exact_no_op_targets_at_a_copy_with_values_redrawn
     np.testing.assert_allclose(got, float(base.loss(params, target, batch, g, key)[0]) + extra, rtol=1e-5)
     with pytest.raises(ValueError, match="draws its states from `key`"):
         tr.loss(params, target, batch, g)
+    up = Trainer(dataclasses.replace(cfg, noop_augment_up=1.0), env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    z_up = np.asarray(up._gated_copy(z, jax.random.fold_in(key, 1)))
+    lo_b = np.broadcast_to(np.asarray(lo), z.shape)
+    np.testing.assert_array_equal(z_up < lo_b, z_aug != np.asarray(z))  # the same ones below (same draws) ...
+    assert ((z_up >= lo_b) & (z_up <= 1.0) | (z_up < lo_b)).all() and not np.isin(z_up, np.asarray(z)).all()
+    with pytest.raises(ValueError, match="noop_augment_up needs noop_augment"):
+        dataclasses.replace(cfg, noop_augment=0.0, noop_augment_up=0.5)

@@ -71,6 +71,8 @@ class DDQNConfig:
     noop_augment: float = 0.0  # with noop_targets: the same exact targets also at a copy of each sampled z whose
     # skill values are each, with this probability, redrawn below their gate (a skill made a no-op there): states
     # the source task seldom shows, such as "no closed door left", which zero-shot MultiRoom does (docs)
+    noop_augment_up: float = 0.0  # and each value not redrawn below is, with this probability, redrawn uniformly
+    # in [gate, 1]: the copies then cover value patterns away from the replay too (the gated skills stay exact no-ops)
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
     env_shards: int = 1  # env groups, each with its own envs, layout pool and replay, sampled batch_size /
     # env_shards at a time: the unit the env axis is split into over devices (`vfs_jax.shard`)
@@ -98,6 +100,10 @@ class DDQNConfig:
             raise ValueError(f"DDQNConfig.hidden must be positive ints, got {self.hidden!r}")
         if not 0.0 <= self.noop_augment < 1.0:
             raise ValueError(f"DDQNConfig.noop_augment must be in [0, 1), got {self.noop_augment}")
+        if not 0.0 <= self.noop_augment_up <= 1.0:
+            raise ValueError(f"DDQNConfig.noop_augment_up must be in [0, 1], got {self.noop_augment_up}")
+        if self.noop_augment_up and not self.noop_augment:
+            raise ValueError("DDQNConfig.noop_augment_up needs noop_augment > 0")
         if self.noop_augment and not self.noop_targets:
             raise ValueError("DDQNConfig.noop_augment needs noop_targets (it adds their exact targets at "
                              "augmented states)")
@@ -379,13 +385,18 @@ class Trainer:
 
     def _gated_copy(self, z, key):
         """`noop_augment`'s states: z with each skill value, with probability `noop_augment`, redrawn uniformly
-        below its gate (so the gate stops that skill there, and the skill's outcome is again an exact no-op)."""
-        k = len(self.library)
+        below its gate (so the gate stops that skill there, and the skill's outcome is again an exact no-op), and
+        each other value, with probability `noop_augment_up`, redrawn uniformly in [gate, 1]."""
+        k, c = len(self.library), self.cfg
         k_pick, k_val = jax.random.split(key)
         lo = jnp.zeros(k) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
-        pick = jax.random.bernoulli(k_pick, self.cfg.noop_augment, z[..., :k].shape)
-        below = jax.random.uniform(k_val, z[..., :k].shape) * lo
-        return z.at[..., :k].set(jnp.where(pick, below, z[..., :k]))
+        shape = z[..., :k].shape
+        u = jax.random.uniform(k_pick, shape)
+        v = jax.random.uniform(k_val, shape)
+        below = u < c.noop_augment
+        up = ~below & (u < c.noop_augment + (1 - c.noop_augment) * c.noop_augment_up)
+        out = jnp.where(below, v * lo, jnp.where(up, lo + v * (1 - lo), z[..., :k]))
+        return z.at[..., :k].set(out)
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
