@@ -39,6 +39,7 @@ def _label(meta) -> tuple[str, str]:
         skills = f"{p} policies"
     mask = (", ablation: action mask" if meta.get("action_mask") else "") + (
         ", variant: no-op targets" if meta.get("noop_targets") else "") + (
+        " + achieved" if meta.get("noop_achieved") else "") + (
         f" + augmented {meta['noop_augment']:g}" if meta.get("noop_augment") else "") + (
         f" / {meta['noop_augment_up']:g} up" if meta.get("noop_augment_up") else "")
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()

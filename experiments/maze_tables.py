@@ -96,6 +96,8 @@ def row_note(meta) -> str:
     if meta.get("noop_targets"):
         note += (" Variant: each sampled state also trains Q of every skill the critic gate stops there on its exact "
                  "outcome, a one-step no-op (`--noop-targets`; the Q-net still sees no mask).")
+    if meta.get("noop_achieved"):
+        note += " Skills the critics read as already achieved get the same targets (`--noop-achieved`)."
     if meta.get("noop_augment"):
         note += (f" The same targets also at a copy of each sampled state with each skill value, with probability "
                  f"{meta['noop_augment']:g}, redrawn below its gate (`--noop-augment`)"
@@ -284,7 +286,7 @@ def main(argv=None):
 
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
 MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "noop_targets",
-              "noop_augment", "noop_augment_up", "skills", "skills_fingerprint", "seeds")
+              "noop_achieved", "noop_augment", "noop_augment_up", "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -304,7 +306,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
     default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, "noop_targets": False,
-               "noop_augment": 0.0, "noop_augment_up": 0.0, "skills_fingerprint": None}
+               "noop_achieved": False, "noop_augment": 0.0, "noop_augment_up": 0.0, "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]

@@ -270,7 +270,13 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
     if cfg.critic_gate or cfg.action_mask:  # the learned critics' fitted thresholds; exact values: V > 0
         gate_lo = tuple(float(x) for x in _skills(skills_dir).lo) if critics == "learned" else (0.0,) * len(lib)
     split = mesh is not None and mesh.shape[shard.ENVS] > 1
-    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None)
+    gate_hi = None  # the critics' fitted "achieved" thresholds; exact values: V = gamma ** 0
+    if cfg.noop_achieved:
+        gate_hi = (1.0,) * len(lib)
+        if critics == "learned":  # hi <= lo: no "achieved" class was fitted (Drop(ball)), so none is read
+            sk = _skills(skills_dir)
+            gate_hi = tuple(float(h) if h > lo else float("inf") for lo, h in zip(sk.lo, sk.hi))
+    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None, gate_hi)
     vmap = functools.partial(jax.vmap, spmd_axis_name=shard.AXIS) if split else jax.vmap
     return trainer, jax.jit(vmap(trainer.init)), jax.jit(vmap(trainer.chunk)), {}
 
@@ -468,6 +474,9 @@ def main(argv=None):
     ap.add_argument("--noop-targets", action="store_true",
                     help="each sampled state also trains Q of every skill the critic gate stops there on its exact "
                          "outcome, a one-step no-op (DDQNConfig.noop_targets; needs the critic gate; labelled apart)")
+    ap.add_argument("--noop-achieved", action="store_true",
+                    help="with --noop-targets: skills the critics read as already achieved get the same exact no-op "
+                         "targets (the executor does not start them; DDQNConfig.noop_achieved; labelled apart)")
     ap.add_argument("--noop-augment", type=float, default=0.0, metavar="P",
                     help="with --noop-targets: the same exact no-op targets also at a copy of each sampled state "
                          "whose skill values are each, with probability P, redrawn below their gate "
@@ -548,6 +557,10 @@ def main(argv=None):
             raise SystemExit("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
                              "the gate is what makes a skill's outcome an exact one-step no-op")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_targets=True))
+    if a.noop_achieved:
+        if not a.noop_targets:
+            raise SystemExit("--noop-achieved needs --noop-targets")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_achieved=True))
     if a.noop_augment:
         if not a.noop_targets or not 0.0 < a.noop_augment < 1.0:
             raise SystemExit(f"--noop-augment needs --noop-targets and a probability in (0, 1), got "
@@ -566,6 +579,7 @@ def main(argv=None):
                          "for an encoder trained with the DDQN")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
                                "noop-targets" if a.noop_targets else "",
+                               "achieved" if a.noop_achieved else "",
                                f"aug{a.noop_augment:g}" if a.noop_augment else "",
                                f"up{a.noop_augment_up:g}" if a.noop_augment_up else "") if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
@@ -599,7 +613,7 @@ def main(argv=None):
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
             "critic_gate": a.critic_gate, "action_mask": a.action_mask, "noop_targets": a.noop_targets,
-            "noop_augment": a.noop_augment, "noop_augment_up": a.noop_augment_up,
+            "noop_achieved": a.noop_achieved, "noop_augment": a.noop_augment, "noop_augment_up": a.noop_augment_up,
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,

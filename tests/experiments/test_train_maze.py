@@ -297,6 +297,9 @@ def test_noop_targets_variant_is_labelled_kept_apart_and_refused_without_the_gat
     assert "noop_targets" in other_kind(tmp_path, {"preset": "cpu", "noop_targets": True})
     assert "redrawn below its gate" in row_note({**meta, "noop_augment": 0.5})
     assert maze_summary._label({**meta, "noop_augment": 0.5})[0].endswith("no-op targets + augmented 0.5)")
+    assert "already achieved get the same targets" in row_note({**meta, "noop_achieved": True})
+    with pytest.raises(SystemExit, match="--noop-achieved needs --noop-targets"):
+        T.main(["--preset", "smoke", "--noop-achieved"])
     for bad in (["--noop-augment", "0.5"], ["--noop-targets", "--noop-augment", "1.5"]):
         with pytest.raises(SystemExit, match="--noop-augment needs --noop-targets and a probability in"):
             T.main(["--preset", "smoke", *bad])

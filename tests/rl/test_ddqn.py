@@ -339,3 +339,28 @@ def test_noop_augment_adds_the_exact_no_op_targets_at_a_copy_with_values_redrawn
     assert ((z_up >= lo_b) & (z_up <= 1.0) | (z_up < lo_b)).all() and not np.isin(z_up, np.asarray(z)).all()
     with pytest.raises(ValueError, match="noop_augment_up needs noop_augment"):
         dataclasses.replace(cfg, noop_augment=0.0, noop_augment_up=0.5)
+
+
+def test_noop_achieved_also_covers_the_skills_read_as_achieved():
+    """`noop_achieved`: a skill whose value is at or above its "achieved" threshold gets the same exact no-op
+    target as a gated one (the executor does not start a skill that has succeeded); needs gate_hi."""
+    env = M.make("MultiRoom-N2-S4")
+    embed = OracleCritics(LIB)
+    cfg = dataclasses.replace(TINY, critic_gate=True, noop_targets=True, noop_achieved=True)
+    lo, hi = (0.0,) * len(LIB), (0.95,) * len(LIB)
+    with pytest.raises(ValueError, match="noop_achieved needs gate_hi"):
+        Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
+    tr = Trainer(cfg, env, embed, OraclePolicy(LIB), LIB, gate_lo=lo, gate_hi=hi)
+    z = jnp.asarray(np.random.default_rng(0).uniform(0, 1, (6, len(LIB))), jnp.float32)
+    z = z.at[:, 0].set(0.0).at[:, 1].set(0.97)  # skill 0 gated, skill 1 achieved everywhere
+    params, target = (tr.qnet.init(jax.random.PRNGKey(s), z) for s in (7, 8))
+    q = tr.q_values(params, z)
+    g = 0.9
+    qo, qt = np.asarray(q, np.float64), np.asarray(tr.qnet.apply(target, z), np.float64)
+    covered = (np.asarray(z) <= 0.0) | (np.asarray(z) >= 0.95)
+    assert covered[:, 1].all() and (~covered).any()
+    y0 = g * qt[np.arange(6), qo.argmax(1)]
+    want = (0.5 * (qo - y0[:, None]) ** 2)[covered].mean()
+    np.testing.assert_allclose(float(tr._noop_loss(target, z, q, g)), want, rtol=1e-5)
+    with pytest.raises(ValueError, match="noop_achieved needs noop_targets"):
+        dataclasses.replace(TINY, critic_gate=True, noop_achieved=True)

@@ -71,6 +71,9 @@ class DDQNConfig:
     noop_augment: float = 0.0  # with noop_targets: the same exact targets also at a copy of each sampled z whose
     # skill values are each, with this probability, redrawn below their gate (a skill made a no-op there): states
     # the source task seldom shows, such as "no closed door left", which zero-shot MultiRoom does (docs)
+    noop_achieved: bool = False  # with noop_targets: skills read as already achieved (V_hat >= `Trainer.gate_hi`)
+    # get the same targets: the executor does not start a skill that has succeeded (one step, the state unchanged),
+    # exact wherever the critics' three-way reading is (>= 99.76% of held-out states)
     noop_augment_up: float = 0.0  # and each value not redrawn below is, with this probability, redrawn uniformly
     # in [gate, 1]: the copies then cover value patterns away from the replay too (the gated skills stay exact no-ops)
     pool_episode_len: int = 0  # AutoReset episode length in skills (0: max_steps // 8)
@@ -104,6 +107,8 @@ class DDQNConfig:
             raise ValueError(f"DDQNConfig.noop_augment_up must be in [0, 1], got {self.noop_augment_up}")
         if self.noop_augment_up and not self.noop_augment:
             raise ValueError("DDQNConfig.noop_augment_up needs noop_augment > 0")
+        if self.noop_achieved and not self.noop_targets:
+            raise ValueError("DDQNConfig.noop_achieved needs noop_targets (it widens the skills they cover)")
         if self.noop_augment and not self.noop_targets:
             raise ValueError("DDQNConfig.noop_augment needs noop_targets (it adds their exact targets at "
                              "augmented states)")
@@ -198,6 +203,7 @@ class Trainer:
     embed_params: object = ()
     gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate, action_mask)
     mesh: object = None  # a `vfs_jax.shard.mesh`: the env groups are split over its "envs" axis
+    gate_hi: tuple[float, ...] | None = None  # per-skill "achieved" thresholds of Z (noop_achieved)
     qnet: QNetwork = field(init=False)
     autoreset: AutoReset = field(init=False)
 
@@ -208,6 +214,9 @@ class Trainer:
         if self.cfg.noop_targets and not self.cfg.critic_gate:
             raise ValueError("Trainer: DDQNConfig.noop_targets needs critic_gate (the gate is what makes a skill's "
                              "outcome an exact one-step no-op)")
+        if self.cfg.noop_achieved and (self.gate_hi is None or len(self.gate_hi) != len(self.library)):
+            raise ValueError(f"Trainer: DDQNConfig.noop_achieved needs gate_hi, one threshold per skill "
+                             f"({len(self.library)}), got {self.gate_hi!r}")
         if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
@@ -371,12 +380,15 @@ class Trainer:
         return 0.5 * err ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err)
 
     def _noop_loss(self, target, z, q, gamma):
-        """The mean loss of one synthetic transition per skill the critic gate stops at each z (`noop_targets`): its
+        """The mean loss of one synthetic transition per skill the critic gate stops at each z (`noop_targets`;
+        with `noop_achieved` also per skill read as achieved there): its
         outcome is known exactly (z' = z, r = 0, not terminated, one decision), so its Double-DQN target is the
         discounted value of z itself. It is added to the TD loss as its own mean: averaged together, the ~8 gated
         skills of a state outweighed the real transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33).
         `q` is the online Q(z, .): its argmax picks the action the target net values."""
         gated = ~self._above_gate(z)  # [B, k]
+        if self.cfg.noop_achieved:
+            gated = gated | (z[..., : len(self.library)] >= jnp.asarray(self.gate_hi, jnp.float32))
         one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
         y0 = ddqn_targets(jax.lax.stop_gradient(q), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
                           jnp.zeros(z.shape[:1], bool), self.runnable(z))
