@@ -275,7 +275,7 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
         gate_hi = (1.0,) * len(lib)
         if critics == "learned":  # hi <= lo: no "achieved" class was fitted (Drop(ball)), so none is read
             sk = _skills(skills_dir)
-            gate_hi = tuple(float(h) if h > lo else float("inf") for lo, h in zip(sk.lo, sk.hi))
+            gate_hi = tuple(float(h) if h > lo else float("inf") for lo, h in zip(sk.lo, sk.hi, strict=True))
     trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None, gate_hi)
     vmap = functools.partial(jax.vmap, spmd_axis_name=shard.AXIS) if split else jax.vmap
     return trainer, jax.jit(vmap(trainer.init)), jax.jit(vmap(trainer.chunk)), {}
