@@ -309,7 +309,7 @@ class TaskRun:
             config["encoder"] = fingerprint(R.load_encoder(repr_dir)[2])
         if rep.name != "vfs":
             config.update(repr=rep.name, repr_dim=rep.dim)
-        self.run = Run(out / task, config)
+        self.run = Run(out / task, config, defaults={"ddqn": dataclasses.asdict(DDQNConfig())})
 
     def _eval_fn(self, env, mask=False):
         """One compiled evaluation per env and decision-time mask: all runs' params, any layouts, eps, cap, allowed

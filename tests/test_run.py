@@ -19,3 +19,19 @@ def test_ahead_equals_the_jit_and_falls_back():
     chex.assert_trees_all_equal(ahead(other), f(other))
     broken = Ahead(f, {"x": jax.ShapeDtypeStruct((3,), jnp.float32)})  # no "a": the compile fails
     chex.assert_trees_all_equal(broken(tree), f(tree))
+
+
+def test_a_config_key_added_later_reads_as_its_default_in_an_older_run(tmp_path):
+    """`Run(defaults=)`: a stored config without a (nested) key matches a new one holding that key's default, and
+    still refuses one holding another value."""
+    import pytest
+
+    from vfs_jax.run import Run, write_json
+
+    write_json(tmp_path / "config.json", {"task": "t", "ddqn": {"lr": 1}})
+    defaults = {"ddqn": {"lr": 2, "new": False}}
+    Run(tmp_path, {"task": "t", "ddqn": {"lr": 1, "new": False}}, defaults=defaults)
+    with pytest.raises(ValueError, match=r"different config \(differs in \['ddqn'\]\)"):
+        Run(tmp_path, {"task": "t", "ddqn": {"lr": 1, "new": True}}, defaults=defaults)
+    with pytest.raises(ValueError, match="different config"):
+        Run(tmp_path, {"task": "t", "ddqn": {"lr": 1, "new": False}})  # without defaults: as before

@@ -72,14 +72,30 @@ class CorruptCheckpoint(RuntimeError):
     pass
 
 
+def _with_defaults(old: dict, defaults: dict) -> dict:
+    """`old` with the keys it lacks taken from `defaults` (nested dicts alike): a field added to a config after
+    a run was written holds its default there."""
+    out = dict(old)
+    for k, v in defaults.items():
+        if k not in out:
+            out[k] = v
+        elif isinstance(v, dict) and isinstance(out[k], dict):
+            out[k] = _with_defaults(out[k], v)
+    return out
+
+
 class Run:
-    def __init__(self, out_dir, config: dict, keep: int = 2):
+    def __init__(self, out_dir, config: dict, keep: int = 2, defaults: dict | None = None):
+        """`defaults`: values of config keys (nested) that a stored config.json written before they existed
+        is taken to hold, so adding a field with its old behaviour as default does not orphan earlier runs."""
         self.dir = pathlib.Path(out_dir).resolve()
         self.dir.mkdir(parents=True, exist_ok=True)
         self.config = json.loads(json.dumps(config, default=_jsonable))
         cfg_path = self.dir / "config.json"
         if cfg_path.exists():
             old = json.loads(cfg_path.read_text())
+            if defaults:
+                old = _with_defaults(old, json.loads(json.dumps(defaults, default=_jsonable)))
             if old != self.config:
                 diff = sorted(k for k in set(old) | set(self.config) if old.get(k) != self.config.get(k))
                 raise ValueError(f"{self.dir} holds a run of a different config (differs in {diff}); "
