@@ -382,8 +382,9 @@ class Trainer:
     def _noop_loss(self, target, z, q, gamma):
         """The mean loss of one synthetic transition per skill the critic gate stops at each z (`noop_targets`;
         with `noop_achieved` also per skill read as achieved there): its outcome is known exactly (z' = z, r = 0,
-        not terminated, one decision), so its Double-DQN target is the discounted value of z itself. It is added to the TD loss as its own mean: averaged together, the ~8 gated
-        skills of a state outweighed the real transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33).
+        not terminated, one decision), so its Double-DQN target is the discounted value of z itself. It is added
+        to the TD loss as its own mean: averaged together, the ~8 gated skills of a state outweighed the real
+        transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33).
         `q` is the online Q(z, .): its argmax picks the action the target net values."""
         gated = ~self._above_gate(z)  # [B, k]
         if self.cfg.noop_achieved:
