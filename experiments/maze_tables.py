@@ -284,9 +284,12 @@ def main(argv=None):
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
 
 
+# The DDQN's no-op target variants (`DDQNConfig` fields of the same names) and their defaults: each run's meta
+# records them, and tables written before one existed hold its default
+NOOP_VARIANTS = {"noop_targets": False, "noop_achieved": False, "noop_augment": 0.0, "noop_augment_up": 0.0}
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
-MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", "noop_targets",
-              "noop_achieved", "noop_augment", "noop_augment_up", "skills", "skills_fingerprint", "seeds")
+MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", *NOOP_VARIANTS,
+              "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -305,8 +308,8 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     old = json.loads(f.read_text())
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
-    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, "noop_targets": False,
-               "noop_achieved": False, "noop_augment": 0.0, "noop_augment_up": 0.0, "skills_fingerprint": None}
+    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, **NOOP_VARIANTS,
+               "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]

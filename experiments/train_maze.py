@@ -32,7 +32,7 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_jobs, runinfo
 from experiments import maze_reprs as R
-from experiments.maze_tables import NOOP_EVAL, merged_rows, write_outputs
+from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -612,8 +612,8 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "noop_targets": a.noop_targets,
-            "noop_achieved": a.noop_achieved, "noop_augment": a.noop_augment, "noop_augment_up": a.noop_augment_up,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask,
+            **{k: getattr(preset.ddqn, k) for k in NOOP_VARIANTS},
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
             "repr": a.repr, "repr_dim": rep.dim,
