@@ -3,12 +3,12 @@ table (with the VFS + X combinations), Table 2 zero-shot and the embedding-size 
 
     python -m experiments.maze_summary [RESULTS]   # default results/maze -> RESULTS/summary.md
 
-Reads the `table1.json` / `table2.json` / `sweep.json` that `train_maze` wrote in RESULTS and its direct
-sub-folders (a folder's `partial/` tables where its run has not finished; not deeper folders, where older
-runs are kept), one row per (representation, size, critics, policies); where two folders hold the same row
-and task, the first (RESULTS itself, then by name) is shown. The paper's KC3 / KC7 columns take our
-goal-square KeyCorridor where a row has it (the baselines train there), else MiniGrid's KeyCorridor.
-Each cell is ours with the paper's number in brackets; an empty cell was not run.
+Reads the `table1.json` / `table2.json` / `sweep.json` that `train_maze` wrote in RESULTS, its direct
+sub-folders (a folder's `partial/` tables where its run has not finished) and the tables a newer run replaced
+(`<folder>/replaced/*`), one row per label (representation, size, critics, policies, ablation or variant);
+where two folders hold the same row and task, the newest (by date, then RESULTS itself, then by name) is shown.
+The paper's KC3 / KC7 columns take our goal-square KeyCorridor where a row has it (the baselines train there),
+else MiniGrid's KeyCorridor. Each cell is ours with the paper's number in brackets; an empty cell was not run.
 """
 
 import argparse
@@ -17,7 +17,7 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import DIM, Repr
-from experiments.maze_tables import T2_NAMES, zero_shot
+from experiments.maze_tables import T2_NAMES, noop_label, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
@@ -37,36 +37,32 @@ def _label(meta) -> tuple[str, str]:
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
     if not rep.with_z:
         skills = f"{p} policies"
-    mask = (", ablation: action mask" if meta.get("action_mask") else "") + (
-        ", variant: no-op targets" if meta.get("noop_targets") else "") + (
-        " + achieved" if meta.get("noop_achieved") else "") + (
-        f" + augmented {meta['noop_augment']:g}" if meta.get("noop_augment") else "") + (
-        f" / {meta['noop_augment_up']:g} up" if meta.get("noop_augment_up") else "")
+    mask = (", ablation: action mask" if meta.get("action_mask") else "") + noop_label(meta)
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 
 def collect(results: pathlib.Path) -> dict:
     """{label: {"paper": name, "table1": {task: row}, "table2": {task: row}, "sources": [paths]}}."""
     rows = {}
-    folders = [results, *sorted(d for d in results.iterdir() if d.is_dir() and d.name != "partial")]
-    for d in folders:
-        f = d / "table1.json" if (d / "table1.json").exists() else d / "partial" / "table1.json"
-        if not f.exists():
-            continue
-        t1 = json.loads(f.read_text())
+    subs = sorted(d for d in results.iterdir() if d.is_dir() and d.name != "partial")
+    subs += [r for d in subs if (d / "replaced").is_dir() for r in sorted((d / "replaced").iterdir()) if r.is_dir()]
+    found = [(f, json.loads(f.read_text())) for d in [results, *subs] for f in
+             [d / "table1.json" if (d / "table1.json").exists() else d / "partial" / "table1.json"] if f.exists()]
+    found.sort(key=lambda ft: ft[1].get("date", ""), reverse=True)  # a label's newest tables first (stable: by name)
+    for f, t1 in found:
         label, paper = _label(t1)
         r = rows.setdefault(label, {"paper": paper, "table1": {}, "table2": {}, "sweeps": {}, "sources": []})
+        t2 = json.loads((f.parent / "table2.json").read_text()) if (f.parent / "table2.json").exists() else {}
+        sw = json.loads((f.parent / "sweep.json").read_text()) if (f.parent / "sweep.json").exists() else {}
+        new1 = {t: v for t, v in t1.get("rows", {}).items() if t not in r["table1"]}
+        new2 = {t: v for t, v in t2.get("rows", {}).items() if t not in r["table2"]}
+        if not (new1 or new2):
+            continue  # every task of it is shown from newer tables
         r["sources"].append(str(f.parent.relative_to(ROOT) if f.is_relative_to(ROOT) else f.parent))
-        for t, v in t1.get("rows", {}).items():
-            r["table1"].setdefault(t, v)
-        sw = f.parent / "sweep.json"
-        if sw.exists():
-            for t, v in json.loads(sw.read_text()).get("sweeps", {}).items():
-                r["sweeps"].setdefault(t, v)
-        t2 = f.parent / "table2.json"
-        if t2.exists():
-            for t, v in json.loads(t2.read_text()).get("rows", {}).items():
-                r["table2"].setdefault(t, v)
+        r["table1"].update(new1)
+        r["table2"].update(new2)
+        for t, v in sw.get("sweeps", {}).items():
+            r["sweeps"].setdefault(t, v)
     return rows
 
 

@@ -93,9 +93,13 @@ def row_note(meta) -> str:
     if meta.get("action_mask"):
         note += (" Ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                  "not-runnable threshold (`--action-mask`; the paper's Q-net sees no mask).")
+    if meta.get("critic_gate") and not meta.get("noop_targets"):
+        note += (" Without the no-op targets (`--no-noop-targets`; the learner before session 35): a gated skill's Q "
+                 "is trained only where the replay holds its no-op.")
     if meta.get("noop_targets"):
-        note += (" Variant: each sampled state also trains Q of every skill the critic gate stops there on its exact "
-                 "outcome, a one-step no-op (`--noop-targets`; the Q-net still sees no mask).")
+        note += (" Each sampled state also trains Q of every skill the critic gate stops there on its exact outcome, "
+                 "a one-step no-op (`--noop-targets`, the default with the gate since session 35; the Q-net still "
+                 "sees no mask).")
     if meta.get("noop_achieved"):
         note += " Skills the critics read as already achieved get the same targets (`--noop-achieved`)."
     if meta.get("noop_augment"):
@@ -103,6 +107,8 @@ def row_note(meta) -> str:
                  f"{meta['noop_augment']:g}, redrawn below its gate (`--noop-augment`)"
                  + (f", and each other, with probability {meta['noop_augment_up']:g}, redrawn in [gate, 1] "
                     "(`--noop-augment-up`)" if meta.get("noop_augment_up") else "") + ".")
+    elif meta.get("noop_targets"):
+        note += " No augmented states (`--noop-augment 0`)."
     return note
 
 
@@ -284,9 +290,32 @@ def main(argv=None):
     learning_curves(res, json.loads((res / "curves.json").read_text())["curves"], preset)
 
 
-# The DDQN's no-op target variants (`DDQNConfig` fields of the same names) and their defaults: each run's meta
-# records them, and tables written before one existed hold its default
+# The DDQN's no-op target variants (`DDQNConfig` fields of the same names) and their values before they existed:
+# each run's meta records them, and tables written before one existed hold that value
 NOOP_VARIANTS = {"noop_targets": False, "noop_achieved": False, "noop_augment": 0.0, "noop_augment_up": 0.0}
+# train_maze's default with the critic gate since session 35: the no-op targets at states augmented with
+# probability 0.3 (results/maze/s34_noop_aug0.3: zero-shot MR4 0.91 against 0.75, every Table 1 row 0.99-1.00)
+NOOP_DEFAULT = {"noop_targets": True, "noop_augment": 0.3}
+
+
+def noop_defaults(critic_gate: bool) -> dict:
+    """The no-op target fields train_maze uses unless told otherwise: `NOOP_DEFAULT` with the gate, else none."""
+    return {**NOOP_VARIANTS, **(NOOP_DEFAULT if critic_gate else {})}
+
+
+def noop_label(meta) -> str:
+    """What a row's no-op target fields change from `noop_defaults` (for the summary's labels; "" when none)."""
+    m, d = {**NOOP_VARIANTS, **{k: meta[k] for k in NOOP_VARIANTS if meta.get(k) is not None}}, noop_defaults(
+        bool(meta.get("critic_gate")))
+    if m["noop_targets"] != d["noop_targets"]:
+        return ", without no-op targets" if not m["noop_targets"] else ", variant: no-op targets"
+    parts = ([] if m["noop_augment"] == d["noop_augment"] else
+             [f"augmented {m['noop_augment']:g}" if m["noop_augment"] else "not augmented"]) + (
+        ["+ achieved"] if m["noop_achieved"] else []) + (
+        [f"/ {m['noop_augment_up']:g} up"] if m["noop_augment_up"] else [])
+    return ", variant: no-op targets " + " ".join(parts) if parts else ""
+
+
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
 MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", *NOOP_VARIANTS,
               "skills", "skills_fingerprint", "seeds")

@@ -32,7 +32,7 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_jobs, runinfo
 from experiments import maze_reprs as R
-from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, write_outputs
+from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, noop_defaults, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -435,6 +435,43 @@ def skill_defaults(rep: R.Repr, critics: str | None, critic_gate: bool | None) -
     return critics, (critics == "learned" and not rep.online) if critic_gate is None else critic_gate
 
 
+def noop_options(critic_gate: bool, targets: bool | None, augment: float | None, achieved: bool,
+                 up: float) -> dict:
+    """The DDQN's no-op target fields (`maze_tables.NOOP_VARIANTS`) from the command line: with the critic gate
+    the no-op targets at augmented states by default (`maze_tables.noop_defaults`), else none."""
+    if targets and not critic_gate:
+        raise ValueError("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
+                         "the gate is what makes a skill's outcome an exact one-step no-op")
+    out = noop_defaults(critic_gate)
+    if targets is not None:
+        out.update(noop_targets=targets, noop_augment=out["noop_augment"] if targets else 0.0)
+    if achieved:
+        if not out["noop_targets"]:
+            raise ValueError("--noop-achieved needs the no-op targets (on with the critic gate; --no-noop-targets "
+                             "turns them off)")
+        out["noop_achieved"] = True
+    if augment is not None:
+        if not out["noop_targets"] or not 0.0 <= augment < 1.0:
+            raise ValueError(f"--noop-augment needs the no-op targets (on with the critic gate) and a probability "
+                             f"in [0, 1), got {augment}{'' if out['noop_targets'] else ' without them'}")
+        out["noop_augment"] = augment
+    if up:
+        if not out["noop_augment"] or not 0.0 < up <= 1.0:
+            raise ValueError(f"--noop-augment-up needs --noop-augment > 0 and a probability in (0, 1], got {up}")
+        out["noop_augment_up"] = up
+    return out
+
+
+def noop_tags(critic_gate: bool, noop: dict) -> tuple[str, ...]:
+    """The results-folder suffixes of no-op target fields that differ from their default (`noop_options`)."""
+    d = noop_defaults(critic_gate)
+    if noop["noop_targets"] != d["noop_targets"]:
+        return ("noop-targets" if noop["noop_targets"] else "no-noop-targets",)
+    return (("achieved",) if noop["noop_achieved"] else ()) + (
+        (f"aug{noop['noop_augment']:g}",) if noop["noop_augment"] != d["noop_augment"] else ()) + (
+        (f"up{noop['noop_augment_up']:g}",) if noop["noop_augment_up"] else ())
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", choices=tuple(PRESETS), default=None,
@@ -471,16 +508,17 @@ def main(argv=None):
     ap.add_argument("--action-mask", action="store_true",
                     help="ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                          "not-runnable threshold (the paper's Q-net sees no mask)")
-    ap.add_argument("--noop-targets", action="store_true",
+    ap.add_argument("--noop-targets", action=argparse.BooleanOptionalAction, default=None,
                     help="each sampled state also trains Q of every skill the critic gate stops there on its exact "
-                         "outcome, a one-step no-op (DDQNConfig.noop_targets; needs the critic gate; labelled apart)")
+                         "outcome, a one-step no-op (DDQNConfig.noop_targets; needs the critic gate); default: on "
+                         "with the gate (since session 35), --no-noop-targets: the earlier learner, labelled apart")
     ap.add_argument("--noop-achieved", action="store_true",
-                    help="with --noop-targets: skills the critics read as already achieved get the same exact no-op "
-                         "targets (the executor does not start them; DDQNConfig.noop_achieved; labelled apart)")
-    ap.add_argument("--noop-augment", type=float, default=0.0, metavar="P",
-                    help="with --noop-targets: the same exact no-op targets also at a copy of each sampled state "
-                         "whose skill values are each, with probability P, redrawn below their gate "
-                         "(DDQNConfig.noop_augment; labelled apart)")
+                    help="with the no-op targets: skills the critics read as already achieved get the same exact "
+                         "no-op targets (the executor does not start them; DDQNConfig.noop_achieved; labelled apart)")
+    ap.add_argument("--noop-augment", type=float, default=None, metavar="P",
+                    help="with the no-op targets: the same exact targets also at a copy of each sampled state whose "
+                         "skill values are each, with probability P, redrawn below their gate "
+                         "(DDQNConfig.noop_augment); default 0.3 with the targets, another P is labelled apart")
     ap.add_argument("--noop-augment-up", type=float, default=0.0, metavar="Q",
                     help="with --noop-augment: each value of the copy not redrawn below its gate is, with "
                          "probability Q, redrawn uniformly in [gate, 1] (DDQNConfig.noop_augment_up)")
@@ -552,25 +590,11 @@ def main(argv=None):
         if not rep.with_z or rep.online:
             raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
-    if a.noop_targets:
-        if not a.critic_gate:
-            raise SystemExit("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
-                             "the gate is what makes a skill's outcome an exact one-step no-op")
-        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_targets=True))
-    if a.noop_achieved:
-        if not a.noop_targets:
-            raise SystemExit("--noop-achieved needs --noop-targets")
-        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_achieved=True))
-    if a.noop_augment:
-        if not a.noop_targets or not 0.0 < a.noop_augment < 1.0:
-            raise SystemExit(f"--noop-augment needs --noop-targets and a probability in (0, 1), got "
-                             f"{a.noop_augment}{'' if a.noop_targets else ' without --noop-targets'}")
-        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_augment=a.noop_augment))
-    if a.noop_augment_up:
-        if not a.noop_augment or not 0.0 < a.noop_augment_up <= 1.0:
-            raise SystemExit(f"--noop-augment-up needs --noop-augment and a probability in (0, 1], got "
-                             f"{a.noop_augment_up}")
-        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, noop_augment_up=a.noop_augment_up))
+    try:
+        noop = noop_options(a.critic_gate, a.noop_targets, a.noop_augment, a.noop_achieved, a.noop_augment_up)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, **noop))
     if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
         raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
                          "not apply (the skills keep their own initiation)")
@@ -578,10 +602,7 @@ def main(argv=None):
         raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
                          "for an encoder trained with the DDQN")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
-                               "noop-targets" if a.noop_targets else "",
-                               "achieved" if a.noop_achieved else "",
-                               f"aug{a.noop_augment:g}" if a.noop_augment else "",
-                               f"up{a.noop_augment_up:g}" if a.noop_augment_up else "") if x)
+                               *noop_tags(a.critic_gate, noop)) if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":

@@ -42,3 +42,24 @@ def test_summary_puts_each_row_beside_the_papers(tmp_path):
     assert "| VAE (2x) (oracle policies) | 0.60 (0.61) | (0.51) |" in md  # the size ablation
     assert "(0.001, 0.9, 1000, 500): 0.30*" in md
     assert "learned critics" not in md  # deeper folders (older runs) are not read
+
+
+def test_a_labels_newest_tables_come_first_and_replaced_tables_fill_its_row(tmp_path):
+    """Two folders of one label: the newer date wins a task both hold; a newer run's `replaced/` tables (the
+    learner before the no-op targets here) make their own row, and a folder that adds no task is not a source."""
+    res = tmp_path / "maze"
+    gate = {"critics": "learned", "policies": "learned", "critic_gate": True}
+    new = {**gate, "noop_targets": True, "noop_augment": 0.3}
+    _write(res, {"critics": "oracle", "policies": "oracle", "date": "2026-12-01"}, {})
+    _write(res / "learned", {**new, "date": "2026-12-24"}, {"MultiRoom-N2-S4": _row(1.0, 0.98)})
+    _write(res / "a_older", {**new, "date": "2026-12-20"},
+           {"MultiRoom-N2-S4": _row(0.5, 0.5), "MultiRoom-N4-S5": _row(0.7, 0.6)})
+    _write(res / "z_same", {**new, "date": "2026-12-10"}, {"MultiRoom-N2-S4": _row(0.1, 0.1)})
+    _write(res / "learned" / "replaced" / "abc-0", {**gate, "date": "2026-12-23"}, {"MultiRoom-N2-S4": _row(0.9, 0.9)})
+    rows = S.collect(res)
+    ours = rows["VFS (learned critics, learned policies)"]
+    assert ours["table1"]["MultiRoom-N2-S4"]["eps_0.05"]["success"] == 1.0  # the newest
+    assert ours["table1"]["MultiRoom-N4-S5"]["eps_0.05"]["success"] == 0.7  # filled from the older folder
+    assert [s.split("/")[-1] for s in ours["sources"]] == ["learned", "a_older"]  # z_same adds nothing
+    old = rows["VFS (learned critics, learned policies, without no-op targets)"]
+    assert old["table1"]["MultiRoom-N2-S4"]["eps_0.05"]["success"] == 0.9

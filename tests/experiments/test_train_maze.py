@@ -280,29 +280,44 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
 
 
-def test_noop_targets_variant_is_labelled_kept_apart_and_refused_without_the_gate(tmp_path):
+def test_noop_targets_are_the_default_with_the_gate_and_other_choices_are_labelled_kept_apart_or_refused(tmp_path):
     from experiments import maze_summary
-    from experiments.maze_tables import other_kind, row_note
+    from experiments.maze_tables import noop_defaults, other_kind, row_note
     from vfs_jax.run import write_json
 
-    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "noop_targets": True}
-    assert "Variant: each sampled state" in row_note(meta)
-    assert "Variant" not in row_note({**meta, "noop_targets": False})
-    assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, variant: no-op targets)"
+    opts = lambda gate=True, targets=None, augment=None, achieved=False, up=0.0: T.noop_options(
+        gate, targets, augment, achieved, up)
+    assert opts() == {"noop_targets": True, "noop_achieved": False, "noop_augment": 0.3, "noop_augment_up": 0.0}
+    assert opts(gate=False) == noop_defaults(False) == {"noop_targets": False, "noop_achieved": False,
+                                                         "noop_augment": 0.0, "noop_augment_up": 0.0}
+    assert opts(targets=False)["noop_augment"] == 0.0 and opts(augment=0.0)["noop_targets"]
+    assert T.noop_tags(True, opts()) == () and T.noop_tags(False, opts(gate=False)) == ()  # the default folder
+    assert T.noop_tags(True, opts(targets=False)) == ("no-noop-targets",)
+    assert T.noop_tags(True, opts(augment=0.6, achieved=True, up=0.5)) == ("achieved", "aug0.6", "up0.5")
+    assert T.noop_tags(True, opts(augment=0.0)) == ("aug0",)
+    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "critic_gate": True,
+            "noop_targets": True, "noop_augment": 0.3}
+    assert "the default with the gate" in row_note(meta) and "redrawn below its gate" in row_note(meta)
+    assert "Without the no-op targets" in row_note({**meta, "noop_targets": False, "noop_augment": 0.0})
+    label = lambda **kw: maze_summary._label({**meta, **kw})[0]
+    assert label() == "VFS (learned critics, learned policies)"
+    assert label(noop_targets=False) == "VFS (learned critics, learned policies, without no-op targets)"
+    assert label(noop_augment=0.5).endswith(", variant: no-op targets augmented 0.5)")
+    assert label(noop_augment=0.0).endswith(", variant: no-op targets not augmented)")
+    assert "already achieved get the same targets" in row_note({**meta, "noop_achieved": True})
     with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
         T.main(["--preset", "smoke", "--noop-targets", "--no-critic-gate"])
     with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
         T.main(["--preset", "smoke", "--repr", "vfs+vae", "--noop-targets"])  # an online encoder: no gate
-    write_json(tmp_path / "table1.json", {"preset": "cpu", "rows": {}})  # the default run's tables stay apart
+    write_json(tmp_path / "table1.json", {"preset": "cpu", "rows": {}})  # tables from before the targets stay apart
     assert "noop_targets" in other_kind(tmp_path, {"preset": "cpu", "noop_targets": True})
-    assert "redrawn below its gate" in row_note({**meta, "noop_augment": 0.5})
-    assert maze_summary._label({**meta, "noop_augment": 0.5})[0].endswith("no-op targets + augmented 0.5)")
-    assert "already achieved get the same targets" in row_note({**meta, "noop_achieved": True})
-    with pytest.raises(SystemExit, match="--noop-achieved needs --noop-targets"):
-        T.main(["--preset", "smoke", "--noop-achieved"])
-    for bad in (["--noop-augment", "0.5"], ["--noop-targets", "--noop-augment", "1.5"]):
-        with pytest.raises(SystemExit, match="--noop-augment needs --noop-targets and a probability in"):
+    with pytest.raises(SystemExit, match="--noop-achieved needs the no-op targets"):
+        T.main(["--preset", "smoke", "--no-noop-targets", "--noop-achieved"])
+    for bad in (["--no-noop-targets", "--noop-augment", "0.5"], ["--noop-augment", "1.5"]):
+        with pytest.raises(SystemExit, match="--noop-augment needs the no-op targets"):
             T.main(["--preset", "smoke", *bad])
+    with pytest.raises(SystemExit, match="--noop-augment-up needs --noop-augment > 0"):
+        T.main(["--preset", "smoke", "--noop-augment", "0", "--noop-augment-up", "0.5"])
 
 
 def test_the_default_is_the_learned_vfs_gated_by_its_critics():
