@@ -37,7 +37,8 @@
 #   ${JOBS:-1} concurrent processes on the one GPU (`--jobs`, experiments/maze_jobs.py: issue 13's 10-min goal; 8 jobs
 #   were no faster than one task at a time, session 34, results/gpu_s34), with --jobs > 1 its per-task logs copied to $OUT/maze_full_jobs_logs; then, in the time left, the `cpu`-preset baseline rows of REPRS
 #   (default raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65) with ${JOBS_REPR:-6} jobs each, until WALL_S (default
-#   570) seconds from the start; checkpoints in runs/gpu_s33 on the machine (a second call on a warm machine resumes)
+#   570) seconds from the start; checkpoints in runs/gpu_s33 on the machine (a second call on a warm machine resumes;
+#   a row is done once its top-level table1.json is written; `touch runs/gpu_s33/done_vfs` first skips the VFS part)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
@@ -141,8 +142,8 @@ case $part in
       [ -e "runs/gpu_s33/done_$name" ] && continue
       t=$(left); [ "$t" -lt 90 ] && { echo "s33: $t s left, $name not started" | tee -a "$log"; break; }
       step "$t" experiments.train_maze --preset cpu --repr "$r" --repr-dim "$d" --skills "$sk" --jobs "${JOBS_REPR:-6}" \
-        --out "runs/gpu_s33/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/jobs.json" ] \
-        && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" && touch "runs/gpu_s33/done_$name"
+        --out "runs/gpu_s33/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
+        && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" 2>/dev/null && touch "runs/gpu_s33/done_$name"
       mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s33/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
     done ;;
   baselines)
