@@ -641,8 +641,8 @@ def main(argv=None):
             "repr_dir": repr_dir or None, "skills_train_s": skills_s,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"
-          f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {meta['backend']} {meta['device_kind']}",
-          file=sys.stderr)
+          f"{preset.seeds} seeds x {len(preset.sweep)} configs) on {runinfo.device_label(meta)}"
+          + (f"; no-op targets, augmented {noop['noop_augment']:g}" if noop["noop_targets"] else ""), file=sys.stderr)
 
     meta.update(seeds=preset.seeds, layouts=preset.layouts)
     if a.jobs > 1 and len(tasks) > 1:  # the skills and encoder are in place: the children only read them

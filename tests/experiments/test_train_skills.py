@@ -110,6 +110,7 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     # `train_maze --preset smoke` end to end (the default VFS; the oracle one is `make test-slow`'s)
     assert t1["preset"] == "smoke" and t1["reduced"] and t1["explore_noop"] is True
     assert t1["skills_train_s"] is None  # the skills were there: this call trained none
+    assert t1["noop_targets"] is True and t1["noop_augment"] == 0.3  # the gate's default no-op targets (session 35)
     from experiments.maze_tables import NOOP_EVAL
 
     assert t1["rows"][task][NOOP_EVAL]["n"] == smoke.layouts * smoke.seeds  # also evaluated the way it trained
