@@ -78,6 +78,7 @@ def _cell(ours: dict, tasks, metric: str, paper, kind: str = "table1") -> str:
 
 
 def summary_md(rows: dict, paper_tables: dict) -> str:
+    rows = dict(sorted(rows.items(), key=lambda kv: (kv[1]["paper"] != "VFS", kv[0])))  # VFS rows first, then A-Z
     out = ["# Maze: every row we have beside the paper's\n\n",
            "Ours (evaluation epsilon 0.05) with the paper's number in brackets; an empty cell was not run. "
            "Every row is a REDUCED run (cpu preset unless its table says otherwise); its table1.md under the "
