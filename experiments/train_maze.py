@@ -13,6 +13,8 @@ task once every task is done (`<results>/partial/` after each task until then); 
 runs/, never over results/. Learned critics or policies come from a `train_skills` folder (`--skills`,
 default runs/skills/<preset>; trained there first when missing), and their tables go to
 `<results>/learned/` (both learned) or `<results>/critics-<c>_policies-<p>/`, beside the oracle rows.
+With the learned critics the critic gate is on, and with it the DDQN's exact no-op targets at states augmented
+with probability 0.3 (`noop_options`); other choices of those get a suffixed folder of their own.
 """
 
 import argparse

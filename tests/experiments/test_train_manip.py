@@ -73,14 +73,10 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     new = [r for r in again["rows"] if r.get("budget_label")]
     assert [(r["planner"], r["candidates"], r["rounds"], r["budget_label"]) for r in new] == [
         ("cem", 6, 3, " K=6 x 3 rounds")]
-    longer = T.main(args + ["--methods", "VFS", "--planners", "random", "--model-chunks", "3", "--data", data])
-    assert len(longer["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"]) == 3  # a fit of its own, not resumed
-    assert [r["budget_label"] for r in longer["rows"] if r.get("model_chunks") == 3] == [" model 3 chunks"]
-    assert len([d for d in (root / "out" / "Tabletop-O5" / "models").iterdir() if d.name.startswith("VFS-")]) == 2
     # the preset's rows stay (random shooting at K = 8 is not replaced by this call)
     assert [r for r in again["rows"] if r["planner"] == "random"] == payload["rows"]
     md = (root / "res" / "table3.md").read_text()
-    assert "| VFS | cem K=6 x 3 rounds, cost final |" in md and "| VFS | random model 3 chunks, cost final |" in md
+    assert "| VFS | cem K=6 x 3 rounds, cost final |" in md
     preset = T.PRESETS["smoke"]
     label = lambda cfg, p=preset: T.budget_label(cfg, p, preset)
     assert label(T.PlannerConfig("random", candidates=8)) == ""
@@ -88,16 +84,8 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     assert label(T.PlannerConfig("random", candidates=20)) == " K=20"
     longer = T.dataclasses.replace(preset, model_chunks=5)
     assert label(T.PlannerConfig("cem", candidates=8, iterations=2), longer) == " model 5 chunks"
-    # a model fitted on its own 2-skill rollouts (--unroll): a folder and a row of its own, the held-out rollout
-    # error reported per step of the planning horizon for it and for the one-step fit
-    unrolled = T.main(args + ["--methods", "VFS", "--planners", "random", "--unroll", "2", "--data", data])
-    m = unrolled["tasks"]["Tabletop-O5"]["models"]["VFS"]
-    assert m["unroll"] == 2 and len(m["history"]) == preset.fit_chunks
-    horizon = unrolled["tasks"]["Tabletop-O5"]["horizon"]
-    assert len(m["held_out"]["rollout_mse"]) == horizon and all(v >= 0 for v in m["held_out"]["rollout_mse"])
-    assert len(payload["tasks"]["Tabletop-O5"]["models"]["VFS"]["held_out"]["rollout_mse"]) == horizon
-    assert [r["budget_label"] for r in unrolled["rows"] if r.get("unroll") == 2] == [" unroll 2"]
-    assert any(d.name.endswith("-u2") for d in (root / "out" / "Tabletop-O5" / "models").iterdir())
+    unrolled = T.dataclasses.replace(preset, model=T.dataclasses.replace(preset.model, unroll=2))
+    assert label(T.PlannerConfig("random", candidates=8), unrolled) == " unroll 2"
     with pytest.raises(SystemExit):
         T.main(args + ["--unroll", "0"])
     # the "held" score plans with the same model (no fit of its own) and gives rows of their own
@@ -109,6 +97,28 @@ def test_another_planner_budget_is_a_row_of_its_own(smoke):
     assert [r for r in held["rows"] if r["planner"] == "random" and not r.get("budget_label")] == payload["rows"]
     md = (root / "res" / "table3.md").read_text()
     assert "| VFS | random score held, cost final |" in md and "`score held`: the score counts only" in md
+
+
+@pytest.mark.slow  # two more model fits (~45 s on 2 cores); the labels they get are checked in CI above
+def test_a_longer_or_unrolled_model_fit_is_a_folder_and_row_of_its_own(smoke):
+    root, args, payload = smoke
+    data = str(root / "out" / "Tabletop-O5" / "data")
+    preset = T.PRESETS["smoke"]
+    longer = T.main(args + ["--methods", "VFS", "--planners", "random", "--model-chunks", "3", "--data", data])
+    assert len(longer["tasks"]["Tabletop-O5"]["models"]["VFS"]["history"]) == 3  # a fit of its own, not resumed
+    assert [r["budget_label"] for r in longer["rows"] if r.get("model_chunks") == 3] == [" model 3 chunks"]
+    assert len([d for d in (root / "out" / "Tabletop-O5" / "models").iterdir() if d.name.startswith("VFS-")]) == 2
+    assert "| VFS | random model 3 chunks, cost final |" in (root / "res" / "table3.md").read_text()
+    # a model fitted on its own 2-skill rollouts (--unroll): a folder and a row of its own, the held-out rollout
+    # error reported per step of the planning horizon for it and for the one-step fit
+    unrolled = T.main(args + ["--methods", "VFS", "--planners", "random", "--unroll", "2", "--data", data])
+    m = unrolled["tasks"]["Tabletop-O5"]["models"]["VFS"]
+    assert m["unroll"] == 2 and len(m["history"]) == preset.fit_chunks
+    horizon = unrolled["tasks"]["Tabletop-O5"]["horizon"]
+    assert len(m["held_out"]["rollout_mse"]) == horizon and all(v >= 0 for v in m["held_out"]["rollout_mse"])
+    assert len(payload["tasks"]["Tabletop-O5"]["models"]["VFS"]["held_out"]["rollout_mse"]) == horizon
+    assert [r["budget_label"] for r in unrolled["rows"] if r.get("unroll") == 2] == [" unroll 2"]
+    assert any(d.name.endswith("-u2") for d in (root / "out" / "Tabletop-O5" / "models").iterdir())
 
 
 def test_held_score_reads_only_the_goals_held_relations():
@@ -170,8 +180,9 @@ def test_mjx_backend_runs_the_episode_as_one_jitted_scan(smoke):
     """The accelerator path on the CPU (slow here: MJX compiles the whole episode)."""
     _, args, payload = smoke
     again = T.main(args + ["--methods", "Oracle State", "--planners", "random", "--backend", "mjx"])
-    assert again["skills_backend"] == "mjx" and len(again["rows"]) == 1
-    assert 0 <= again["rows"][0]["success"] <= 1
+    mine = [r for r in again["rows"] if "--backend mjx" in r["run"]["command"]]  # beside earlier calls' rows
+    assert again["skills_backend"] == "mjx" and len(mine) == 1 and mine[0]["method"] == "Oracle State"
+    assert 0 <= mine[0]["success"] <= 1
 
 
 def test_merge_from_keeps_each_row_with_its_own_call_and_refuses_another_preset(tmp_path):
