@@ -303,16 +303,25 @@ def noop_defaults(critic_gate: bool) -> dict:
     return {**NOOP_VARIANTS, **(NOOP_DEFAULT if critic_gate else {})}
 
 
+def noop_changes(critic_gate: bool, fields: dict) -> dict:
+    """The no-op target fields of `fields` (absent or None: their `NOOP_VARIANTS` value) that differ from
+    `noop_defaults(critic_gate)`: only `noop_targets` when that differs, else the others that do (the results
+    folder's suffixes and the summary's labels both read this)."""
+    m = {**NOOP_VARIANTS, **{k: fields[k] for k in NOOP_VARIANTS if fields.get(k) is not None}}
+    d = noop_defaults(critic_gate)
+    if m["noop_targets"] != d["noop_targets"]:
+        return {"noop_targets": m["noop_targets"]}
+    return {k: m[k] for k in ("noop_achieved", "noop_augment", "noop_augment_up") if m[k] != d[k]}
+
+
 def noop_label(meta) -> str:
     """What a row's no-op target fields change from `noop_defaults` (for the summary's labels; "" when none)."""
-    m, d = {**NOOP_VARIANTS, **{k: meta[k] for k in NOOP_VARIANTS if meta.get(k) is not None}}, noop_defaults(
-        bool(meta.get("critic_gate")))
-    if m["noop_targets"] != d["noop_targets"]:
-        return ", without no-op targets" if not m["noop_targets"] else ", variant: no-op targets"
-    parts = ([] if m["noop_augment"] == d["noop_augment"] else
-             [f"augmented {m['noop_augment']:g}" if m["noop_augment"] else "not augmented"]) + (
-        ["+ achieved"] if m["noop_achieved"] else []) + (
-        [f"/ {m['noop_augment_up']:g} up"] if m["noop_augment_up"] else [])
+    ch = noop_changes(bool(meta.get("critic_gate")), meta)
+    if "noop_targets" in ch:
+        return ", without no-op targets" if not ch["noop_targets"] else ", variant: no-op targets"
+    parts = ([f"augmented {ch['noop_augment']:g}" if ch["noop_augment"] else "not augmented"]
+             if "noop_augment" in ch else []) + (["+ achieved"] if "noop_achieved" in ch else []) + (
+        [f"/ {ch['noop_augment_up']:g} up"] if "noop_augment_up" in ch else [])
     return ", variant: no-op targets " + " ".join(parts) if parts else ""
 
 

@@ -34,7 +34,7 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_jobs, runinfo
 from experiments import maze_reprs as R
-from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, noop_defaults, write_outputs
+from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, noop_changes, noop_defaults, write_outputs
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -466,12 +466,12 @@ def noop_options(critic_gate: bool, targets: bool | None, augment: float | None,
 
 def noop_tags(critic_gate: bool, noop: dict) -> tuple[str, ...]:
     """The results-folder suffixes of no-op target fields that differ from their default (`noop_options`)."""
-    d = noop_defaults(critic_gate)
-    if noop["noop_targets"] != d["noop_targets"]:
-        return ("noop-targets" if noop["noop_targets"] else "no-noop-targets",)
-    return (("achieved",) if noop["noop_achieved"] else ()) + (
-        (f"aug{noop['noop_augment']:g}",) if noop["noop_augment"] != d["noop_augment"] else ()) + (
-        (f"up{noop['noop_augment_up']:g}",) if noop["noop_augment_up"] else ())
+    ch = noop_changes(critic_gate, noop)
+    if "noop_targets" in ch:
+        return ("noop-targets" if ch["noop_targets"] else "no-noop-targets",)
+    return (("achieved",) if "noop_achieved" in ch else ()) + (
+        (f"aug{ch['noop_augment']:g}",) if "noop_augment" in ch else ()) + (
+        (f"up{ch['noop_augment_up']:g}",) if "noop_augment_up" in ch else ())
 
 
 def main(argv=None):
