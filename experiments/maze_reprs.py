@@ -51,6 +51,12 @@ class Repr:
         return self.name.startswith("vfs")
 
     @property
+    def input_has_z(self) -> bool:
+        """Whether the replay holds Z(s) itself (VFS, VFS + a frozen encoder), so the critic gate reads it there;
+        for the others the gate reads the skills' critics apart (`Trainer.critics`)."""
+        return self.with_z and not self.online
+
+    @property
     def offline(self) -> bool:
         return self.base in OFFLINE
 
@@ -60,8 +66,9 @@ class Repr:
 
     def sub(self, critics: str, policies: str) -> str:
         """The results / checkpoint sub-folder: '' for the oracle VFS, 'learned' or 'critics-<c>_policies-<p>'
-        for other VFS rows; '<base>[_<dim>][_learned-policies]' for a baseline; 'vfs_<base>[_<dim>]' plus the
-        VFS row's own suffix for a combination."""
+        for other VFS rows; '<base>[_<dim>]' for a baseline, with '_learned' (learned policies gated by the learned
+        critics), '_critics-learned' (oracle policies, learned gate) or '_learned-policies' (learned policies without
+        the gate, the rows before session 36); 'vfs_<base>[_<dim>]' plus the VFS row's own suffix for a combination."""
         size = "" if self.dim == DIM else f"_{self.dim}"
         if self.with_z:
             if (critics, policies) == ("oracle", "oracle"):
@@ -73,6 +80,8 @@ class Repr:
             if self.name == "vfs":
                 return vfs
             return f"vfs_{self.base}{size}" + (f"_{vfs}" if vfs else "")
+        if critics == "learned":
+            return self.base + size + ("_learned" if policies == "learned" else "_critics-learned")
         return self.base + size + ("_learned-policies" if policies == "learned" else "")
 
     def paper_row(self) -> str:

@@ -34,10 +34,12 @@ def _label(meta) -> tuple[str, str]:
     """(our row's label, the paper's row name) of a results file's meta."""
     rep = Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM))
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
+    gate = bool(meta.get("critic_gate"))
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
-    if not rep.with_z:
-        skills = f"{p} policies"
-    mask = (", ablation: action mask" if meta.get("action_mask") else "") + noop_label(meta)
+    if not rep.with_z:  # its critics are the skills' gate alone
+        skills = f"{p} policies" + (f", gated by the {c} critics" if gate else "")
+    ungated = ", without the critic gate" if p == "learned" and not gate else ""
+    mask = ungated + (", ablation: action mask" if meta.get("action_mask") else "") + noop_label(meta)
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

@@ -83,7 +83,8 @@ def vfs_label(meta) -> str:
     if rep.with_z and rep.name != "vfs":
         return f"{paper_row(meta)} embedding ({vfs})"
     if rep.name != "vfs":
-        return f"{paper_row(meta)} embedding, {p} policies"
+        gate = f", gated by the {c} critics" if meta.get("critic_gate") else ""
+        return f"{paper_row(meta)} embedding, {p} policies{gate}"
     return vfs
 
 
@@ -108,7 +109,14 @@ def row_note(meta) -> str:
                  + (f", and each other, with probability {meta['noop_augment_up']:g}, redrawn in [gate, 1] "
                     "(`--noop-augment-up`)" if meta.get("noop_augment_up") else "") + ".")
     elif meta.get("noop_targets"):
-        note += " No augmented states (`--noop-augment 0`)."
+        note += (" No augmented states (its replay holds no Z(s) to redraw)." if not _repr(meta).input_has_z
+                 else " No augmented states (`--noop-augment 0`).")
+    if meta.get("critic_gate") and not _repr(meta).input_has_z:
+        note += (" Its critic gate and no-op targets read the skills' critics apart from the DDQN's input "
+                 "(`Trainer.critics`, since session 36), so it runs the same gated skills as the VFS rows.")
+    elif meta.get("policies") == "learned" and not meta.get("critic_gate"):
+        note += (" Without the critic gate: a learned skill starts wherever its object is present and it has not "
+                 "succeeded, even where it cannot succeed (up to tau steps spent).")
     return note
 
 
@@ -298,17 +306,19 @@ NOOP_VARIANTS = {"noop_targets": False, "noop_achieved": False, "noop_augment": 
 NOOP_DEFAULT = {"noop_targets": True, "noop_augment": 0.3}
 
 
-def noop_defaults(critic_gate: bool) -> dict:
-    """The no-op target fields train_maze uses unless told otherwise: `NOOP_DEFAULT` with the gate, else none."""
-    return {**NOOP_VARIANTS, **(NOOP_DEFAULT if critic_gate else {})}
+def noop_defaults(critic_gate: bool, input_has_z: bool = True) -> dict:
+    """The no-op target fields train_maze uses unless told otherwise: `NOOP_DEFAULT` with the gate, else none;
+    not augmented where the replay holds no Z(s) to redraw (a baseline, `maze_reprs.Repr.input_has_z`)."""
+    out = {**NOOP_VARIANTS, **(NOOP_DEFAULT if critic_gate else {})}
+    return out if input_has_z else {**out, "noop_augment": 0.0}
 
 
-def noop_changes(critic_gate: bool, fields: dict) -> dict:
+def noop_changes(critic_gate: bool, fields: dict, input_has_z: bool = True) -> dict:
     """The no-op target fields of `fields` (absent or None: their `NOOP_VARIANTS` value) that differ from
-    `noop_defaults(critic_gate)`: only `noop_targets` when that differs, else the others that do (the results
-    folder's suffixes and the summary's labels both read this)."""
+    `noop_defaults(critic_gate, input_has_z)`: only `noop_targets` when that differs, else the others that do (the
+    results folder's suffixes and the summary's labels both read this)."""
     m = {**NOOP_VARIANTS, **{k: fields[k] for k in NOOP_VARIANTS if fields.get(k) is not None}}
-    d = noop_defaults(critic_gate)
+    d = noop_defaults(critic_gate, input_has_z)
     if m["noop_targets"] != d["noop_targets"]:
         return {"noop_targets": m["noop_targets"]}
     return {k: m[k] for k in ("noop_achieved", "noop_augment", "noop_augment_up") if m[k] != d[k]}
@@ -316,7 +326,7 @@ def noop_changes(critic_gate: bool, fields: dict) -> dict:
 
 def noop_label(meta) -> str:
     """What a row's no-op target fields change from `noop_defaults` (for the summary's labels; "" when none)."""
-    ch = noop_changes(bool(meta.get("critic_gate")), meta)
+    ch = noop_changes(bool(meta.get("critic_gate")), meta, _repr(meta).input_has_z)
     if "noop_targets" in ch:
         return ", without no-op targets" if not ch["noop_targets"] else ", variant: no-op targets"
     parts = ([f"augmented {ch['noop_augment']:g}" if ch["noop_augment"] else "not augmented"]

@@ -14,7 +14,9 @@ runs/, never over results/. Learned critics or policies come from a `train_skill
 default runs/skills/<preset>; trained there first when missing), and their tables go to
 `<results>/learned/` (both learned) or `<results>/critics-<c>_policies-<p>/`, beside the oracle rows.
 With the learned critics the critic gate is on, and with it the DDQN's exact no-op targets at states augmented
-with probability 0.3 (`noop_options`); other choices of those get a suffixed folder of their own.
+with probability 0.3 (`noop_options`); other choices of those get a suffixed folder of their own. A baseline
+(`--repr`) runs the same gated skills: its gate and no-op targets read the critics apart from its input
+(`Trainer.critics`; not augmented, as its replay holds no Z(s)).
 """
 
 import argparse
@@ -267,6 +269,7 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
             embed, eparams = sk.embed()
         if policies == "learned":
             policy = sk.policy
+    z_embed, z_params = embed, eparams  # the skills' critics: Z(s), or the gate's reading apart from a baseline
     embed, eparams = rep.build(embed, eparams, repr_dir)
     gate_lo = None
     if cfg.critic_gate or cfg.action_mask:  # the learned critics' fitted thresholds; exact values: V > 0
@@ -278,7 +281,9 @@ def _compiled(task: str, cfg: DDQNConfig, critics: str = "oracle", policies: str
         if critics == "learned":  # hi <= lo: no "achieved" class was fitted (Drop(ball)), so none is read
             sk = _skills(skills_dir)
             gate_hi = tuple(float(h) if h > lo else float("inf") for lo, h in zip(sk.lo, sk.hi, strict=True))
-    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None, gate_hi)
+    apart = dict(critics=z_embed, critic_params=z_params) if cfg.critic_gate and not rep.input_has_z else {}
+    trainer = Trainer(cfg, M.make(task), embed, policy, lib, eparams, gate_lo, mesh if split else None, gate_hi,
+                      **apart)
     vmap = functools.partial(jax.vmap, spmd_axis_name=shard.AXIS) if split else jax.vmap
     return trainer, jax.jit(vmap(trainer.init)), jax.jit(vmap(trainer.chunk)), {}
 
@@ -430,21 +435,27 @@ class TaskRun:
                            [sk.name for sk in self.trainer.library])
 
 
-def skill_defaults(rep: R.Repr, critics: str | None, critic_gate: bool | None) -> tuple[str, bool]:
+def skill_defaults(rep: R.Repr, critics: str | None, critic_gate: bool | None,
+                   policies: str = "learned") -> tuple[str, bool]:
     """(critics, critic_gate) where the command line left them out: the learned critics wherever Z(s) is read
-    (the paper's VFS), gated by their thresholds wherever Z(s) is in the replay (not beside an online encoder)."""
-    critics = critics or ("learned" if rep.with_z else "oracle")
-    return critics, (critics == "learned" and not rep.online) if critic_gate is None else critic_gate
+    (the paper's VFS) or learned skills run, gated by their thresholds for every representation, so every row
+    runs the same skills (since session 36: a baseline's gate reads the critics apart from its input)."""
+    critics = critics or ("learned" if rep.with_z or policies == "learned" else "oracle")
+    return critics, (critics == "learned") if critic_gate is None else critic_gate
 
 
 def noop_options(critic_gate: bool, targets: bool | None, augment: float | None, achieved: bool,
-                 up: float) -> dict:
+                 up: float, input_has_z: bool = True) -> dict:
     """The DDQN's no-op target fields (`maze_tables.NOOP_VARIANTS`) from the command line: with the critic gate
-    the no-op targets at augmented states by default (`maze_tables.noop_defaults`), else none."""
+    the no-op targets by default, at augmented states where the replay holds Z(s) (`maze_tables.noop_defaults`),
+    else none."""
     if targets and not critic_gate:
         raise ValueError("--noop-targets needs the critic gate (--critic-gate, the default with learned critics): "
                          "the gate is what makes a skill's outcome an exact one-step no-op")
-    out = noop_defaults(critic_gate)
+    if augment and not input_has_z:
+        raise ValueError(f"--noop-augment redraws the Z(s) in the replay; this --repr's replay holds none (its gate "
+                         f"reads the critics apart), so it must be 0, got {augment}")
+    out = noop_defaults(critic_gate, input_has_z)
     if targets is not None:
         out.update(noop_targets=targets, noop_augment=out["noop_augment"] if targets else 0.0)
     if achieved:
@@ -464,9 +475,9 @@ def noop_options(critic_gate: bool, targets: bool | None, augment: float | None,
     return out
 
 
-def noop_tags(critic_gate: bool, noop: dict) -> tuple[str, ...]:
+def noop_tags(critic_gate: bool, noop: dict, input_has_z: bool = True) -> tuple[str, ...]:
     """The results-folder suffixes of no-op target fields that differ from their default (`noop_options`)."""
-    ch = noop_changes(critic_gate, noop)
+    ch = noop_changes(critic_gate, noop, input_has_z)
     if "noop_targets" in ch:
         return ("noop-targets" if ch["noop_targets"] else "no-noop-targets",)
     return (("achieved",) if "noop_achieved" in ch else ()) + (
@@ -481,7 +492,8 @@ def main(argv=None):
     ap.add_argument("--tasks", default=None, help="comma list (default: the preset's); valid: " + ", ".join(TABLE1))
     ap.add_argument("--critics", choices=CRITICS, default=None,
                     help="Z(s) from the learned critics (the default, the paper's VFS) or the exact values (oracle); "
-                         "a baseline without Z(s) takes oracle (unused)")
+                         "for a baseline without Z(s), the critics its skill gate reads (default: learned with the "
+                         "learned policies, else oracle)")
     ap.add_argument("--policies", choices=POLICIES, default="learned",
                     help="the skills the high level calls: learned GoTo (the default) or the BFS oracles")
     ap.add_argument("--skills", default=None,
@@ -506,7 +518,8 @@ def main(argv=None):
     ap.add_argument("--critic-gate", action=argparse.BooleanOptionalAction, default=None,
                     help="a skill whose critic value is at or below its not-runnable threshold is a one-step "
                          "no-op (DDQNConfig.critic_gate; learned skills have no oracle initiation); default: on "
-                         "with learned critics, where Z(s) is in the replay")
+                         "with learned critics, for every --repr (a baseline's gate reads the critics apart from "
+                         "its input, so every row runs the same skills)")
     ap.add_argument("--action-mask", action="store_true",
                     help="ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                          "not-runnable threshold (the paper's Q-net sees no mask)")
@@ -554,7 +567,7 @@ def main(argv=None):
         preset = dataclasses.replace(preset, tasks=rep.default_tasks(preset.tasks, preset.name), seeds=1)
     if rep.online and preset.name == "cpu":  # the encoder's CNN runs in every update: 1 update per step of 32
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, updates_per_iter=1, batch_size=64))
-    a.critics, a.critic_gate = skill_defaults(rep, a.critics, a.critic_gate)
+    a.critics, a.critic_gate = skill_defaults(rep, a.critics, a.critic_gate, a.policies)
     tasks = tuple(a.tasks.split(",")) if a.tasks else preset.tasks
     if a.jobs < 1:
         raise SystemExit(f"--jobs must be >= 1, got {a.jobs}")
@@ -589,22 +602,20 @@ def main(argv=None):
     if a.explore_noop is not None:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, explore_noop=a.explore_noop))
     if a.action_mask:
-        if not rep.with_z or rep.online:
+        if not rep.input_has_z:
             raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
     try:
-        noop = noop_options(a.critic_gate, a.noop_targets, a.noop_augment, a.noop_achieved, a.noop_augment_up)
+        noop = noop_options(a.critic_gate, a.noop_targets, a.noop_augment, a.noop_achieved, a.noop_augment_up,
+                            rep.input_has_z)
     except ValueError as e:
         raise SystemExit(str(e)) from None
     preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, **noop))
-    if not rep.with_z and (a.critics != "oracle" or a.critic_gate):
-        raise SystemExit(f"--repr {a.repr}: the embedding replaces the critics, so --critics and --critic-gate do "
-                         "not apply (the skills keep their own initiation)")
-    if rep.online and a.critic_gate:
-        raise SystemExit(f"--repr {a.repr}: --critic-gate reads Z(s) from the replay, which holds observations "
-                         "for an encoder trained with the DDQN")
+    if not rep.with_z and a.critics == "learned" and not a.critic_gate:
+        raise SystemExit(f"--repr {a.repr}: the DDQN does not read Z(s), so --critics learned is read by the critic "
+                         "gate only; drop --no-critic-gate, or pass --critics oracle (the skills' own initiation)")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
-                               *noop_tags(a.critic_gate, noop)) if x)
+                               *noop_tags(a.critic_gate, noop, rep.input_has_z)) if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
     if a.out and preset.name == "smoke":

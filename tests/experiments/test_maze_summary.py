@@ -63,3 +63,23 @@ def test_a_labels_newest_tables_come_first_and_replaced_tables_fill_its_row(tmp_
     assert [s.split("/")[-1] for s in ours["sources"]] == ["learned", "a_older"]  # z_same adds nothing
     old = rows["VFS (learned critics, learned policies, without no-op targets)"]
     assert old["table1"]["MultiRoom-N2-S4"]["eps_0.05"]["success"] == 0.9
+
+
+def test_a_baselines_gated_rows_and_its_ungated_ones_are_labelled_apart(tmp_path):
+    """Since session 36 a baseline runs the same gated skills as VFS (the gate reads the critics apart, no-op targets
+    not augmented: its default, so no variant label); its earlier rows, ungated, read "without the critic gate"."""
+    res = tmp_path / "maze"
+    _write(res, {"critics": "oracle", "policies": "oracle"}, {})
+    gated = {"repr": "ae", "repr_dim": 13, "critics": "learned", "policies": "learned", "critic_gate": True,
+             "noop_targets": True, "noop_augment": 0.0}
+    _write(res / "ae_learned", gated, {"MultiRoom-N2-S4": _row(0.7, 0.6)})
+    _write(res / "ae_learned-policies", {"repr": "ae", "repr_dim": 13, "critics": "oracle", "policies": "learned"},
+           {"MultiRoom-N2-S4": _row(0.0, 0.0)})
+    _write(res / "vfs_vae_learned", {"repr": "vfs+vae", "critics": "learned", "policies": "learned",
+                                     "critic_gate": False}, {"MultiRoom-N4-S5": _row(0.0, 0.0)})
+    rows = S.collect(res)
+    assert set(rows) >= {"AE (learned policies, gated by the learned critics)",
+                         "AE (learned policies, without the critic gate)",
+                         "VFS + VAE (learned critics, learned policies, without the critic gate)"}
+    assert rows["AE (learned policies, gated by the learned critics)"]["table1"]["MultiRoom-N2-S4"]["eps_0.05"][
+        "success"] == 0.7

@@ -308,7 +308,12 @@ def test_noop_targets_are_the_default_with_the_gate_and_other_choices_are_labell
     with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
         T.main(["--preset", "smoke", "--noop-targets", "--no-critic-gate"])
     with pytest.raises(SystemExit, match="--noop-targets needs the critic gate"):
-        T.main(["--preset", "smoke", "--repr", "vfs+vae", "--noop-targets"])  # an online encoder: no gate
+        T.main(["--preset", "smoke", "--repr", "vfs+vae", "--no-critic-gate", "--noop-targets"])
+    with pytest.raises(SystemExit, match="--noop-augment redraws the Z"):  # an online encoder's replay: no Z
+        T.main(["--preset", "smoke", "--repr", "vfs+vae", "--noop-augment", "0.5"])
+    # a baseline's default: the no-op targets, not augmented (its gate reads the critics apart)
+    assert T.noop_options(True, None, None, False, 0.0, input_has_z=False)["noop_augment"] == 0.0
+    assert T.noop_tags(True, T.noop_options(True, None, None, False, 0.0, False), False) == ()
     write_json(tmp_path / "table1.json", {"preset": "cpu", "rows": {}})  # tables from before the targets stay apart
     assert "noop_targets" in other_kind(tmp_path, {"preset": "cpu", "noop_targets": True})
     with pytest.raises(SystemExit, match="--noop-achieved needs the no-op targets"):
@@ -321,16 +326,23 @@ def test_noop_targets_are_the_default_with_the_gate_and_other_choices_are_labell
 
 
 def test_the_default_is_the_learned_vfs_gated_by_its_critics():
-    """No --critics / --critic-gate: learned critics, gated, wherever Z(s) is read; a baseline keeps the oracle
-    (unused) and no gate; an online encoder beside Z(s) gets no gate (its replay holds observations)."""
+    """No --critics / --critic-gate: learned critics, gated, wherever Z(s) is read or learned skills run, so a
+    baseline runs the same gated skills as VFS (its gate reads the critics apart, its folder says so); with the
+    oracle skills a baseline keeps their own initiation. A baseline's learned critics without the gate are refused."""
     from experiments.maze_reprs import Repr
 
     assert T.skill_defaults(Repr("vfs"), None, None) == ("learned", True)
     assert T.skill_defaults(Repr("vfs"), "oracle", None) == ("oracle", False)
     assert T.skill_defaults(Repr("vfs"), None, False) == ("learned", False)  # --no-critic-gate
-    assert T.skill_defaults(Repr("raw"), None, None) == ("oracle", False)
+    assert T.skill_defaults(Repr("raw"), None, None) == ("learned", True)
+    assert T.skill_defaults(Repr("raw"), None, None, "oracle") == ("oracle", False)
     assert T.skill_defaults(Repr("vfs+ae"), None, None) == ("learned", True)
-    assert T.skill_defaults(Repr("vfs+vae"), None, None) == ("learned", False)
+    assert T.skill_defaults(Repr("vfs+vae"), None, None) == ("learned", True)
+    assert [Repr(r).input_has_z for r in ("vfs", "vfs+ae", "vfs+vae", "ae", "raw")] == [True, True, False, False, False]
+    assert Repr("ae").sub("learned", "learned") == "ae_learned"  # the gated row's own folder
+    assert Repr("ae").sub("oracle", "learned") == "ae_learned-policies"  # the rows before session 36, ungated
+    with pytest.raises(SystemExit, match="--critics learned is read by the critic gate only"):
+        T.main(["--preset", "smoke", "--repr", "ae", "--no-critic-gate"])
 
 
 def test_release_compiled_unmaps_the_programs_it_drops():

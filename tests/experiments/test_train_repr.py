@@ -4,9 +4,10 @@ DDQN; the same DDQN and skills. The tables show the paper's row for that baselin
 zero-shot rows run the 7x7-trained policy on a 25x25 MultiRoom. (The VFS + X combinations are tested by
 their parts: `tests/repr/test_online.py` trains one under the DDQN, `test_maze_reprs.py` builds each.)
 
-Each run is compile-bound (~85-140 s on 2 cores). CI runs one offline (CPC) and one online (CURL: auxiliary loss
-and augmentation) baseline end to end; AE, Raw and VAE, whose losses and updates are tested on their own in
-tests/repr, run end to end under `make test-slow`."""
+Each run is compile-bound (~85-140 s on 2 cores). CI runs one offline (CPC) baseline end to end here, on the
+oracle skills, and one online (CURL: auxiliary loss and augmentation) over the learned skills it is gated by
+(tests/experiments/test_train_skills.py); AE, Raw, VAE and CURL here, whose losses and updates are tested on their
+own in tests/repr, run end to end under `make test-slow`."""
 
 import json
 
@@ -16,7 +17,7 @@ from experiments import train_maze as T
 from experiments import train_repr as R
 from experiments.maze_reprs import BASELINES, PAPER_NAMES
 
-CI_E2E = ("cpc", "curl")
+CI_E2E = ("cpc",)  # CURL runs end to end in CI over the learned, gated skills (test_train_skills.py)
 
 
 @pytest.mark.parametrize("rep", [r if r in CI_E2E else pytest.param(r, marks=pytest.mark.slow) for r in BASELINES])
@@ -41,10 +42,10 @@ def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
         assert t1["repr_dir"] is None and "trained with the DDQN" in md
 
 
-def test_a_baseline_refuses_the_critics_options():
-    with pytest.raises(SystemExit, match="--critic-gate"):
-        T.main(["--preset", "smoke", "--repr", "ae", "--critic-gate"])
-    with pytest.raises(SystemExit, match="--critic-gate reads Z"):
-        T.main(["--preset", "smoke", "--repr", "vfs+raw", "--critic-gate"])
+def test_a_baseline_refuses_the_critics_options_it_cannot_use():
+    with pytest.raises(SystemExit, match="--critics learned is read by the critic gate only"):
+        T.main(["--preset", "smoke", "--repr", "ae", "--critics", "learned", "--no-critic-gate"])
+    with pytest.raises(SystemExit, match="--action-mask reads Z"):
+        T.main(["--preset", "smoke", "--repr", "vfs+raw", "--action-mask"])
     with pytest.raises(SystemExit, match="--repr-dim must be >= 1"):
         T.main(["--preset", "smoke", "--repr", "ae", "--repr-dim", "0"])

@@ -134,6 +134,24 @@ def test_train_maze_runs_on_the_learned_skills(smoke_out, tmp_path):
     assert not (tmp_path / "results" / "table1.json").exists()  # the oracle tables are elsewhere
 
 
+def test_a_baseline_runs_on_the_same_gated_skills_as_vfs(smoke_out, tmp_path):
+    """`train_maze --repr curl` over the learned skills (the default since session 36): its gate and no-op targets
+    read the learned critics apart from its input, not augmented; its own folder and label say so. (CURL: an online
+    encoder with its auxiliary loss and augmentation, so the replay keeps the no-op mask beside uint8 images.)"""
+    from experiments import train_maze as TM
+
+    TM.main(["--preset", "smoke", "--repr", "curl", "--skills", str(smoke_out), "--out", str(tmp_path)])
+    res = tmp_path / "results" / "curl_learned"
+    t1 = json.loads((res / "table1.json").read_text())
+    assert (t1["critics"], t1["policies"], t1["critic_gate"]) == ("learned", "learned", True)
+    assert t1["noop_targets"] is True and t1["noop_augment"] == 0.0
+    md = (res / "table1.md").read_text()
+    assert "gated by the learned critics" in md and "read the skills' critics apart" in md
+    task = TM.PRESETS["smoke"].tasks[0]
+    assert 0.0 <= t1["rows"][task]["eps_0.05"]["success"] <= 1.0
+    assert json.loads((tmp_path / "curl_learned" / task / "config.json").read_text())["ddqn"]["critic_gate"] is True
+
+
 def test_critic_options_round_trip_and_old_folders_load_without_them(smoke_out, tmp_path):
     from vfs_jax.repr.critics import LearnedCritics
     from vfs_jax.skills.bundle import OPTIONS, save_skills

@@ -43,8 +43,10 @@ def test_online_encoder_validates_its_fields():
     with pytest.raises(ValueError, match="kind"):
         OnlineEncoder("pca")
     enc = OnlineEncoder("raw", size=7)
-    with pytest.raises(ValueError, match="critic_gate"):
+    with pytest.raises(ValueError, match="pass the skills' critics"):
         Trainer(DDQNConfig(critic_gate=True), M.make(TASK), enc, OraclePolicy(LIB), LIB, gate_lo=(0.0,) * 13)
+    with pytest.raises(ValueError, match="action_mask masks Q by the Z"):
+        Trainer(DDQNConfig(action_mask=True), M.make(TASK), enc, OraclePolicy(LIB), LIB, gate_lo=(0.0,) * 13)
 
 
 def _with_transitions(ts):

@@ -10,7 +10,7 @@ import pytest
 
 import envs.maze as M
 from vfs_jax.repr import OracleCritics
-from vfs_jax.rl import replay
+from vfs_jax.rl import noop, replay
 from vfs_jax.rl.ddqn import DDQNConfig, Trainer, ddqn_targets, hparams, n_step_batch
 from vfs_jax.run import Run
 from vfs_jax.skills import OraclePolicy, Skill, default_library
@@ -320,7 +320,7 @@ def test_noop_augment_adds_the_exact_no_op_targets_at_a_copy_with_values_redrawn
              "term": jnp.asarray([0, 1, 0, 0, 0, 0], bool), "trunc": jnp.zeros(6, bool), "k": jnp.full(6, 3, jnp.int32)}
     params, target = (tr.qnet.init(jax.random.PRNGKey(s), z) for s in (7, 8))
     key, g = jax.random.PRNGKey(3), 0.9
-    z_aug = np.asarray(tr._gated_copy(z, jax.random.fold_in(key, 1)))
+    z_aug = np.asarray(noop.gated_copy(tr, z, jax.random.fold_in(key, 1)))
     changed = z_aug != np.asarray(z)
     assert changed.any() and (~changed).any()
     assert (z_aug[changed] < np.broadcast_to(np.asarray(lo), z.shape)[changed]).all()  # each redrawn one is gated
@@ -333,7 +333,7 @@ def test_noop_augment_adds_the_exact_no_op_targets_at_a_copy_with_values_redrawn
     with pytest.raises(ValueError, match="draws its states from `key`"):
         tr.loss(params, target, batch, g)
     up = Trainer(dataclasses.replace(cfg, noop_augment_up=1.0), env, embed, OraclePolicy(LIB), LIB, gate_lo=lo)
-    z_up = np.asarray(up._gated_copy(z, jax.random.fold_in(key, 1)))
+    z_up = np.asarray(noop.gated_copy(up, z, jax.random.fold_in(key, 1)))
     lo_b = np.broadcast_to(np.asarray(lo), z.shape)
     np.testing.assert_array_equal(z_up < lo_b, z_aug != np.asarray(z))  # the same ones below (same draws) ...
     assert ((z_up >= lo_b) & (z_up <= 1.0) | (z_up < lo_b)).all() and not np.isin(z_up, np.asarray(z)).all()
@@ -361,6 +361,6 @@ def test_noop_achieved_also_covers_the_skills_read_as_achieved():
     assert covered[:, 1].all() and (~covered).any()
     y0 = g * qt[np.arange(6), qo.argmax(1)]
     want = (0.5 * (qo - y0[:, None]) ** 2)[covered].mean()
-    np.testing.assert_allclose(float(tr._noop_loss(target, z, q, g)), want, rtol=1e-5)
+    np.testing.assert_allclose(float(noop.loss(tr, target, z, q, g)), want, rtol=1e-5)
     with pytest.raises(ValueError, match="noop_achieved needs noop_targets"):
         dataclasses.replace(TINY, critic_gate=True, noop_achieved=True)

@@ -33,8 +33,9 @@ from flax import struct
 
 from envs.maze.autoreset import AutoReset, AutoResetState
 from vfs_jax import checks, shard
-from vfs_jax.rl import explore, guard, replay
+from vfs_jax.rl import explore, guard, noop, replay
 from vfs_jax.rl.explore import eps_greedy  # noqa: F401  (re-exported: evaluate and tests import it here)
+from vfs_jax.rl.targets import ddqn_targets, n_step_batch  # noqa: F401  (re-exported for the tests)
 from vfs_jax.skills.executor import execute_batch
 from vfs_jax.vfs import skill_obs
 
@@ -162,30 +163,6 @@ class TrainState:
     noop: jax.Array  # bool[n_envs]: the env's last skill did not run (a one-step no-op) and its episode goes on
 
 
-def ddqn_targets(q_next_online, q_next_target, reward, discount, terminated, mask=None):
-    """Double DQN: the online net picks argmax_a Q(z', a), the target net values it; no bootstrap
-    through termination. `discount` is per transition (gamma or gamma ** k)."""
-    if mask is not None:
-        q_next_online = jnp.where(mask, q_next_online, -jnp.inf)
-    a_star = jnp.argmax(q_next_online, axis=-1)
-    v_next = jnp.take_along_axis(q_next_target, a_star[..., None], axis=-1)[..., 0]
-    return reward + discount * (1.0 - terminated.astype(jnp.float32)) * v_next
-
-
-def n_step_batch(win: dict, disc: jax.Array) -> dict:
-    """One n-step transition per window of consecutive transitions (leaves [B, n, ...]; `disc` [B, n] is each
-    transition's discount): the discounted sum of rewards up to the window's end or the first episode end
-    (terminated or truncated), and from there z2, `term` and the product of discounts to bootstrap with."""
-    end = win["term"] | win["trunc"]
-    alive = jnp.cumprod(jnp.concatenate([jnp.ones_like(end[:, :1]), ~end[:, :-1]], axis=1), axis=1).astype(bool)
-    before = jnp.cumprod(jnp.concatenate([jnp.ones_like(disc[:, :1]), disc[:, :-1]], axis=1), axis=1)
-    last = alive.sum(1) - 1
-    at = lambda x: jnp.take_along_axis(x, last.reshape((-1,) + (1,) * (x.ndim - 1)), axis=1)[:, 0]
-    return {"z": jax.tree.map(lambda x: x[:, 0], win["z"]), "a": win["a"][:, 0],
-            "r": (alive * before * win["r"]).sum(1), "z2": jax.tree.map(at, win["z2"]), "term": at(win["term"]),
-            "disc": at(before * disc)}
-
-
 def epsilon(cfg: DDQNConfig, hp: HParams, it, noop=None):
     """Epsilon at iteration `it`: the schedule's, or with `cfg.explore_noop` one per env, 1 where the env's last
     skill was a no-op (`noop`, bool[n])."""
@@ -204,13 +181,24 @@ class Trainer:
     gate_lo: tuple[float, ...] | None = None  # per-skill "not runnable" thresholds of Z (critic_gate, action_mask)
     mesh: object = None  # a `vfs_jax.shard.mesh`: the env groups are split over its "envs" axis
     gate_hi: tuple[float, ...] | None = None  # per-skill "achieved" thresholds of Z (noop_achieved)
+    critics: object = None  # the skills' own critics, embed(params, obs) -> Z: what the gate reads where the DDQN's
+    # input holds no Z (a baseline encoder, or observations for one trained with the DDQN); None: Z is in the input
+    critic_params: object = ()
     qnet: QNetwork = field(init=False)
     autoreset: AutoReset = field(init=False)
 
     def __post_init__(self):
-        if self.online and (self.cfg.critic_gate or self.cfg.action_mask):
-            raise ValueError("Trainer: DDQNConfig.critic_gate and action_mask read Z(s); an online encoder "
-                             f"({type(self.embed).__name__}) has no skill values")
+        if self.online and self.cfg.critic_gate and not self.gate_apart:
+            raise ValueError("Trainer: DDQNConfig.critic_gate reads Z(s); an online encoder's replay holds "
+                             f"observations ({type(self.embed).__name__}), so pass the skills' critics (Trainer.critics)")
+        if self.cfg.action_mask and (self.online or self.gate_apart):
+            raise ValueError("Trainer: DDQNConfig.action_mask masks Q by the Z(s) in the DDQN's input; this one "
+                             f"({type(self.embed).__name__}{', online' if self.online else ''}) holds none")
+        if self.gate_apart and not self.cfg.critic_gate:
+            raise ValueError("Trainer.critics are read by the critic gate only: set DDQNConfig.critic_gate")
+        if self.gate_apart and self.cfg.noop_augment:
+            raise ValueError("Trainer: DDQNConfig.noop_augment redraws the Z(s) in the DDQN's input; with the "
+                             "critics read apart (Trainer.critics) there is none, so it must be 0")
         if self.cfg.noop_targets and not self.cfg.critic_gate:
             raise ValueError("Trainer: DDQNConfig.noop_targets needs critic_gate (the gate is what makes a skill's "
                              "outcome an exact one-step no-op)")
@@ -249,6 +237,18 @@ class Trainer:
         rms = optax.inject_hyperparams(optax.rmsprop)(learning_rate=lr, decay=c.rms_decay, eps=c.rms_eps,
                                                       centered=True)
         return optax.chain(optax.clip_by_global_norm(c.max_grad_norm), rms)
+
+    @property
+    def gate_apart(self) -> bool:
+        """The gate reads the skills' critics run apart (`critics`), not the DDQN's input."""
+        return self.critics is not None
+
+    def gate_z(self, states, x=None):
+        """f32[n, k]: the skill values the critic gate reads at `states`: the critics apart, or `x`'s Z (the
+        DDQN's input of those states, `_x`)."""
+        if self.gate_apart:
+            return self.critics(self.critic_params, skill_obs(states)).astype(jnp.float32)
+        return x
 
     @property
     def online(self) -> bool:
@@ -307,11 +307,12 @@ class Trainer:
         return self.qnet.apply(params, x)
 
     def act(self, params, states):
-        """(Q [n, k], Z [n, k] or None for an online embedding): what the high level reads of a batch."""
+        """(Q [n, k], Z [n, k] or None): what the high level reads of a batch, and the skill values its gate
+        reads (`gate_z`: the input itself for a frozen embedding; None for an online one without critics)."""
         if self.online:
-            return self.q_values(params, skill_obs(states)), None
+            return self.q_values(params, skill_obs(states)), (self.gate_z(states) if self.gate_apart else None)
         z = self._z(states)
-        return self.qnet.apply(params, z), z
+        return self.qnet.apply(params, z), self.gate_z(states, z)
 
     def execute_batch(self, states, skills, z=None):
         """One skill per env of the batch (`vfs_jax.skills.execute_batch`). With `critic_gate`, a skill
@@ -334,6 +335,8 @@ class Trainer:
             x = skill_obs(self.env.reset(k_env))  # an example of the observation the replay holds
         example = {"z": x, "a": jnp.int32(0), "r": jnp.float32(0), "z2": x, "term": jnp.bool_(False),
                    "trunc": jnp.bool_(False), "k": jnp.int32(0)}
+        if self._keeps_mask:
+            example["g"] = jnp.zeros(len(self.library), bool)
         n_env, n_buf = self._per_shard(self.cfg.n_envs), self._per_shard(self.cfg.buffer_size)
         keys = self._shard_keys(k_env)
         envs = shard.constrain(jax.vmap(lambda k: self.autoreset.reset(k, n_env))(keys), self.mesh)
@@ -343,6 +346,11 @@ class Trainer:
         return TrainState(params=params, target=params, opt_state=self._tx(hp.lr).init(params), buffer=buffer,
                           envs=envs, x=x, pool_x=pool_x, key=key, iters=jnp.int32(0), updates=jnp.int32(0),
                           nan_step=jnp.int32(-1), noop=jnp.zeros(self.cfg.n_envs, bool))
+
+    @property
+    def _keeps_mask(self) -> bool:
+        """The replay keeps each state's no-op mask ("g"): the no-op targets' skills, read apart from x."""
+        return self.gate_apart and self.cfg.noop_targets
 
     def _discount(self, k, gamma):
         return gamma ** k.astype(jnp.float32) if self.cfg.discount == "per_step" else jnp.full(k.shape, gamma)
@@ -365,12 +373,12 @@ class Trainer:
         per = self._per_error(q_sa - jax.lax.stop_gradient(y))
         loss = per.mean()
         if c.noop_targets:
-            loss = loss + self._noop_loss(target, batch["z"], q, gamma)
+            loss = loss + noop.loss(self, target, batch["z"], q, gamma, batch.get("g"))
             if c.noop_augment:
                 if key is None:
                     raise ValueError("Trainer.loss: DDQNConfig.noop_augment draws its states from `key`, got None")
-                z_aug = self._gated_copy(batch["z"], jax.random.fold_in(key, 1))
-                loss = loss + self._noop_loss(target, z_aug, self.q_values(params, z_aug), gamma)
+                z_aug = noop.gated_copy(self, batch["z"], jax.random.fold_in(key, 1))
+                loss = loss + noop.loss(self, target, z_aug, self.q_values(params, z_aug), gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
@@ -378,37 +386,6 @@ class Trainer:
     def _per_error(self, err):
         """The loss of each TD error: squared (the paper's) or Huber (`DDQNConfig.loss`)."""
         return 0.5 * err ** 2 if self.cfg.loss == "mse" else optax.huber_loss(err)
-
-    def _noop_loss(self, target, z, q, gamma):
-        """The mean loss of one synthetic transition per skill the critic gate stops at each z (`noop_targets`;
-        with `noop_achieved` also per skill read as achieved there): its outcome is known exactly (z' = z, r = 0,
-        not terminated, one decision), so its Double-DQN target is the discounted value of z itself. It is added
-        to the TD loss as its own mean: averaged together, the ~8 gated skills of a state outweighed the real
-        transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33).
-        `q` is the online Q(z, .): its argmax picks the action the target net values."""
-        gated = ~self._above_gate(z)  # [B, k]
-        if self.cfg.noop_achieved:
-            gated = gated | (z[..., : len(self.library)] >= jnp.asarray(self.gate_hi, jnp.float32))
-        one = self._discount(jnp.ones(z.shape[:1], jnp.int32), gamma)
-        y0 = ddqn_targets(jax.lax.stop_gradient(q), self.q_values(target, z), jnp.zeros(z.shape[:1]), one,
-                          jnp.zeros(z.shape[:1], bool), self.runnable(z))
-        per0 = self._per_error(q - jax.lax.stop_gradient(y0)[:, None])
-        return jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
-
-    def _gated_copy(self, z, key):
-        """`noop_augment`'s states: z with each skill value, with probability `noop_augment`, redrawn uniformly
-        below its gate (so the gate stops that skill there, and the skill's outcome is again an exact no-op), and
-        each other value, with probability `noop_augment_up`, redrawn uniformly in [gate, 1]."""
-        k, c = len(self.library), self.cfg
-        k_pick, k_val = jax.random.split(key)
-        lo = jnp.zeros(k) if self.gate_lo is None else jnp.asarray(self.gate_lo, jnp.float32)
-        shape = z[..., :k].shape
-        u = jax.random.uniform(k_pick, shape)
-        v = jax.random.uniform(k_val, shape)
-        below = u < c.noop_augment
-        up = ~below & (u < c.noop_augment + (1 - c.noop_augment) * c.noop_augment_up)
-        out = jnp.where(below, v * lo, jnp.where(up, lo + v * (1 - lo), z[..., :k]))
-        return z.at[..., :k].set(out)
 
     def _update(self, ts: TrainState, hp: HParams, key):
         c = self.cfg
@@ -438,11 +415,15 @@ class Trainer:
         x = ts.x  # `_x(states)`, embedded at the end of the previous step
         q = self.q_values(ts.params, x)
         z = None if self.online else x
+        zg = self.gate_z(states, z) if c.critic_gate else None
         a = eps_greedy(k_eps, k_rand, q, epsilon(c, hp, ts.iters, ts.noop), self.runnable(z))
-        res = self.execute_batch(states, a, z)
+        res = self.execute_batch(states, a, zg)
         x2 = self._x(res.state)
-        new = self._groups({"z": x, "a": a, "r": res.reward, "z2": x2, "term": res.terminated,
-                            "trunc": res.truncated, "k": res.steps})
+        row = {"z": x, "a": a, "r": res.reward, "z2": x2, "term": res.terminated, "trunc": res.truncated,
+               "k": res.steps}
+        if self._keeps_mask:
+            row["g"] = noop.mask(self, zg)
+        new = self._groups(row)
         buf = shard.constrain(jax.vmap(replay.add)(ts.buffer, new), self.mesh)
         envs, idx, slot, refreshed = jax.vmap(self.autoreset.restart_indexed)(ts.envs, self._groups(res.state),
                                                                               self._groups(res.done))
