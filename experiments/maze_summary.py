@@ -17,17 +17,23 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import DIM, Repr
-from experiments.maze_tables import T2_NAMES, noop_label, zero_shot
+from experiments.maze_tables import NOOP_EVAL, T2_NAMES, noop_label, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
         "MR10": ("MultiRoom-N10-S4",), "KC3": ("KeyCorridorGoal-S3R3", "KeyCorridor-S3R3"),
         "KC7": ("KeyCorridorGoal-S6R3", "KeyCorridor-S6R3")}
-TABLES = (("Table 1: success rate", "table1", "table1_success", "success"),
-          ("Appendix: SPL, with the VFS + X combinations", "table1", "appendix_spl_and_combinations", "spl"),
+EPS = "eps_0.05"  # the tables' evaluation: epsilon 0.05
+# (title, which table file, the paper's table, metric, our column)
+TABLES = (("Table 1: success rate", "table1", "table1_success", "success", EPS),
+          ("Appendix: SPL, with the VFS + X combinations", "table1", "appendix_spl_and_combinations", "spl", EPS),
           ("Table 2: zero-shot success, trained on KC7 (KeyCorridorGoal-S6R3)", "table2",
-           "table2_zero_shot_from_KC7_success", "success"),
-          ("Appendix: embedding size (success)", "table1", "appendix_embedding_size_success", "success"))
+           "table2_zero_shot_from_KC7_success", "success", EPS),
+          ("Appendix: embedding size (success)", "table1", "appendix_embedding_size_success", "success", EPS),
+          ("Table 1, greedy with a random skill after a no-op (the rule every row trains with)", "table1",
+           "table1_success", "success", NOOP_EVAL),
+          ("Table 2, greedy with a random skill after a no-op", "table2", "table2_zero_shot_from_KC7_success",
+           "success", NOOP_EVAL))
 
 
 def _label(meta) -> tuple[str, str]:
@@ -68,13 +74,13 @@ def collect(results: pathlib.Path) -> dict:
     return rows
 
 
-def _cell(ours: dict, tasks, metric: str, paper, kind: str = "table1") -> str:
+def _cell(ours: dict, tasks, metric: str, paper, kind: str = "table1", col: str = EPS) -> str:
     hit = next((ours[t] for t in tasks if t in ours), None)
     mark = ""
     if hit is not None and kind == "table2":  # the paper's protocol where measured, else all 13 skills (+)
         target, every = zero_shot(hit)
         hit, mark = (target, "") if target else (every, "+")
-    mine = "" if hit is None else f"{hit['eps_0.05'][metric]:.2f}{mark}"
+    mine = "" if hit is None or col not in hit else f"{hit[col][metric]:.2f}{mark}"
     ref = "" if paper is None else f"({paper:.2f})"
     return f"{mine} {ref}".strip()
 
@@ -86,7 +92,7 @@ def summary_md(rows: dict, paper_tables: dict) -> str:
            "Every row is a REDUCED run (cpu preset unless its table says otherwise); its table1.md under the "
            "source folder gives the command, commit, seeds and intervals. Written by "
            "`python -m experiments.maze_summary`.\n"]
-    for title, kind, key, metric in TABLES:
+    for title, kind, key, metric, col in TABLES:
         t = paper_tables[key]
         cols = t["columns"]
         body = []
@@ -95,13 +101,17 @@ def summary_md(rows: dict, paper_tables: dict) -> str:
             if name not in t["rows"]:
                 continue
             prow = t["rows"][name]
-            cells = [_cell(r[kind], COLS[c], metric, prow[i], kind) for i, c in enumerate(cols)]
+            cells = [_cell(r[kind], COLS[c], metric, prow[i], kind, col) for i, c in enumerate(cols)]
             if any(c and not c.startswith("(") for c in cells):
                 body.append(f"| {label} | " + " | ".join(cells) + " |\n")
         out += [f"\n## {title}\n\n| row | " + " | ".join(cols) + " |\n" + "|---" * (len(cols) + 1) + "|\n", *body]
         if not body:
             out.append("| (no rows run yet) |" + " |" * len(cols) + "\n")
-        if kind == "table2":
+        if col == NOOP_EVAL:
+            out.append("\nEpsilon 0 with the skill after a one-step no-op drawn at random (`DDQNConfig.explore_noop`, "
+                       "on in every preset's training): a greedy policy that picks a no-op no longer repeats it to the "
+                       "end of the episode. The paper reports no such column; its number is in brackets for scale.\n")
+        elif kind == "table2":
             out.append("\nThe policy picks only among the target's own skills, as in the paper (\"we ignore any "
                        "invalid actions\"); + marks a row measured before that protocol, with all 13 skills "
                        "selectable.\n")

@@ -72,7 +72,8 @@ def test_a_baselines_gated_rows_and_its_ungated_ones_are_labelled_apart(tmp_path
     _write(res, {"critics": "oracle", "policies": "oracle"}, {})
     gated = {"repr": "ae", "repr_dim": 13, "critics": "learned", "policies": "learned", "critic_gate": True,
              "noop_targets": True, "noop_augment": 0.0}
-    _write(res / "ae_learned", gated, {"MultiRoom-N2-S4": _row(0.7, 0.6)})
+    _write(res / "ae_learned", gated, {"MultiRoom-N2-S4": {**_row(0.7, 0.6), "eps_0.0_after_noop": {
+        "success": 0.9, "spl": 0.3}}})
     _write(res / "ae_learned-policies", {"repr": "ae", "repr_dim": 13, "critics": "oracle", "policies": "learned"},
            {"MultiRoom-N2-S4": _row(0.0, 0.0)})
     _write(res / "vfs_vae_learned", {"repr": "vfs+vae", "critics": "learned", "policies": "learned",
@@ -83,3 +84,8 @@ def test_a_baselines_gated_rows_and_its_ungated_ones_are_labelled_apart(tmp_path
                          "VFS + VAE (learned critics, learned policies, without the critic gate)"}
     assert rows["AE (learned policies, gated by the learned critics)"]["table1"]["MultiRoom-N2-S4"]["eps_0.05"][
         "success"] == 0.7
+    md = S.summary_md(rows, runinfo.paper_tables())
+    greedy = md.split("## Table 1, greedy with a random skill after a no-op")[1].split("##")[0]
+    assert "| AE (learned policies, gated by the learned critics) | 0.90 (0.70) |" in greedy
+    assert "without the critic gate" not in greedy  # a row without that column is not listed there
+    assert "| AE (learned policies, gated by the learned critics) | 0.70 (0.70) |" in md  # Table 1 at eps 0.05
