@@ -273,9 +273,13 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
     from experiments import maze_summary
     from experiments.maze_tables import row_note
 
-    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "action_mask": True}
+    meta = {"critics": "learned", "policies": "learned", "skills": "runs/skills/cpu", "action_mask": True,
+            "critic_gate": True, "noop_targets": True, "noop_augment": 0.3}
     assert "Ablation: the policy acts" in row_note(meta) and "Ablation" not in row_note({**meta, "action_mask": False})
     assert maze_summary._label(meta)[0] == "VFS (learned critics, learned policies, ablation: action mask)"
+    ungated = {k: v for k, v in meta.items() if not k.startswith(("critic_gate", "noop"))}
+    assert maze_summary._label(ungated)[0] == ("VFS (learned critics, learned policies, without the critic gate, "
+                                               "ablation: action mask)")
     with pytest.raises(SystemExit, match="--action-mask reads Z"):
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
 
