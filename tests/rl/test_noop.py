@@ -61,13 +61,11 @@ def test_a_baseline_encoder_runs_on_the_gated_skills_and_trains_the_kept_no_op_t
     q, zg = tr.act(tr.qnet.init(jax.random.PRNGKey(1), jnp.zeros((1, 6))), states)
     assert q.shape == (4, len(LIB))
     np.testing.assert_array_equal(np.asarray(zg), np.asarray(crit((), skill_obs(states))))  # the critics, not x
-    ts, _ = _chunk(tr)
-    n = int(ts.buffer.size[0])
-    assert ts.buffer.data["z"].shape[-1] == 6 and np.asarray(ts.buffer.data["g"][0, :n]).any()
     blocked = Trainer(CFG, env, enc, OraclePolicy(LIB), LIB, params, gate_lo=(1.0,) * len(LIB), critics=crit)
-    tb, _ = _chunk(blocked)
+    tb, _ = _chunk(blocked)  # one compiled chunk (the gate at 0 is `test_reading_the_critics_apart...`'s)
+    n = int(tb.buffer.size[0])
     d = jax.tree.map(lambda x: np.asarray(x[0, :n]), tb.buffer.data)
-    assert (d["k"] == 1).all() and d["g"].all()
+    assert d["z"].shape[-1] == 6 and (d["k"] == 1).all() and d["g"].all()
     np.testing.assert_allclose(d["z"], d["z2"], atol=1e-6)  # the same observation (embedded in two batches)
     # the no-op loss over a given mask, by hand
     x = jnp.asarray(d["z"][:5])
