@@ -17,7 +17,7 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import DIM, Repr
-from experiments.maze_tables import NOOP_EVAL, T2_NAMES, noop_label, zero_shot
+from experiments.maze_tables import NOOP_EVAL, T2_NAMES, baseline_skills, noop_label, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
@@ -43,7 +43,7 @@ def _label(meta) -> tuple[str, str]:
     gate = bool(meta.get("critic_gate"))
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
     if not rep.with_z:  # its critics are the skills' gate alone
-        skills = f"{p} policies" + (f", gated by the {c} critics" if gate else "")
+        skills = baseline_skills(meta)
     ungated = ", without the critic gate" if p == "learned" and not gate else ""
     mask = ungated + (", ablation: action mask" if meta.get("action_mask") else "") + noop_label(meta)
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()

@@ -75,6 +75,12 @@ def paper_value(paper, key: str, row: str, col: str):
     return t["rows"][row][t["columns"].index(col)] if row in t["rows"] and col in t["columns"] else None
 
 
+def baseline_skills(meta) -> str:
+    """What a baseline without Z(s) ran: '<p> policies', and which critics gated them (since session 36)."""
+    gate = f", gated by the {meta.get('critics', 'oracle')} critics" if meta.get("critic_gate") else ""
+    return f"{meta.get('policies', 'oracle')} policies{gate}"
+
+
 def vfs_label(meta) -> str:
     """What Z(s) and the skills were: the oracle VFS, which parts were learned, or a baseline encoder."""
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
@@ -83,8 +89,7 @@ def vfs_label(meta) -> str:
     if rep.with_z and rep.name != "vfs":
         return f"{paper_row(meta)} embedding ({vfs})"
     if rep.name != "vfs":
-        gate = f", gated by the {c} critics" if meta.get("critic_gate") else ""
-        return f"{paper_row(meta)} embedding, {p} policies{gate}"
+        return f"{paper_row(meta)} embedding, {baseline_skills(meta)}"
     return vfs
 
 
