@@ -27,10 +27,12 @@ PAPER_NAMES = {"vfs": "VFS", "ae": "AE", "cpc": "CPC", "raw": "Raw Observations"
 
 @dataclasses.dataclass(frozen=True)
 class Repr:
-    """One `--repr` choice at one embedding size (`dim`, of the baseline part; Z(s) is always 13-d)."""
+    """One `--repr` choice at one embedding size (`dim`, of the baseline part; Z(s) is always 13-d); `standardize`:
+    an offline encoder's codes read standardized by their training-data mean and std (`--standardize-codes`)."""
 
     name: str = "vfs"
     dim: int = DIM
+    standardize: bool = False
 
     def __post_init__(self):
         if self.name not in REPRS:
@@ -39,6 +41,9 @@ class Repr:
             raise ValueError(f"--repr-dim must be >= 1, got {self.dim}")
         if self.dim != DIM and self.name == "vfs":
             raise ValueError("--repr-dim applies to a baseline encoder; Z(s) has one value per skill (13)")
+        if self.standardize and not self.offline:
+            raise ValueError("--standardize-codes applies to an offline encoder's codes (--repr "
+                             f"{', '.join(OFFLINE + tuple(f'vfs+{x}' for x in OFFLINE))}); got --repr {self.name}")
 
     @property
     def base(self) -> str:
@@ -68,8 +73,9 @@ class Repr:
         """The results / checkpoint sub-folder: '' for the oracle VFS, 'learned' or 'critics-<c>_policies-<p>'
         for other VFS rows; '<base>[_<dim>]' for a baseline, with '_learned' (learned policies gated by the learned
         critics), '_critics-learned' (oracle policies, learned gate) or '_learned-policies' (learned policies without
-        the gate, the rows before session 36); 'vfs_<base>[_<dim>]' plus the VFS row's own suffix for a combination."""
-        size = "" if self.dim == DIM else f"_{self.dim}"
+        the gate, the rows before session 36); 'vfs_<base>[_<dim>]' plus the VFS row's own suffix for a combination;
+        '_std' after the size with standardized codes."""
+        size = ("" if self.dim == DIM else f"_{self.dim}") + ("_std" if self.standardize else "")
         if self.with_z:
             if (critics, policies) == ("oracle", "oracle"):
                 vfs = ""
@@ -83,6 +89,11 @@ class Repr:
         if critics == "learned":
             return self.base + size + ("_learned" if policies == "learned" else "_critics-learned")
         return self.base + size + ("_learned-policies" if policies == "learned" else "")
+
+    @property
+    def codes_label(self) -> str:
+        """', standardized codes' where they are (for the tables' labels), else ''."""
+        return ", standardized codes" if self.standardize else ""
 
     def paper_row(self) -> str:
         """The paper's row name (Table 1 / the SPL table / the size ablation's '(2x)' rows)."""
@@ -112,7 +123,7 @@ class Repr:
         if self.name == "vfs":
             return z_embed, z_params
         if self.offline:
-            _, x, x_params = load_encoder(repr_dir)
+            _, x, x_params = load_encoder(repr_dir, self.standardize)
         else:
             from vfs_jax.repr.online import OnlineEncoder
 
@@ -128,7 +139,7 @@ VFS = Repr()
 
 
 @functools.lru_cache(maxsize=None)
-def load_encoder(repr_dir: str):
+def load_encoder(repr_dir: str, standardize: bool = False):
     from vfs_jax.repr.baselines import load_encoder as load
 
-    return load(repr_dir)
+    return load(repr_dir, standardize)

@@ -38,14 +38,15 @@ TABLES = (("Table 1: success rate", "table1", "table1_success", "success", EPS),
 
 def _label(meta) -> tuple[str, str]:
     """(our row's label, the paper's row name) of a results file's meta."""
-    rep = Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM))
+    rep = Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM), bool(meta.get("repr_standardize")))
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
     gate = bool(meta.get("critic_gate"))
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
     if not rep.with_z:  # its critics are the skills' gate alone
         skills = baseline_skills(meta)
     ungated = ", without the critic gate" if p == "learned" and not gate else ""
-    mask = ungated + (", ablation: action mask" if meta.get("action_mask") else "") + noop_label(meta)
+    mask = (rep.codes_label + ungated + (", ablation: action mask" if meta.get("action_mask") else "")
+            + noop_label(meta))
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

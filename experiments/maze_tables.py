@@ -61,7 +61,7 @@ def _earlier(meta, rows) -> str:
 def _repr(meta):
     from experiments.maze_reprs import DIM, Repr
 
-    return Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM))
+    return Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM), bool(meta.get("repr_standardize")))
 
 
 def paper_row(meta) -> str:
@@ -87,9 +87,9 @@ def vfs_label(meta) -> str:
     rep = _repr(meta)
     vfs = "oracle VFS" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"
     if rep.with_z and rep.name != "vfs":
-        return f"{paper_row(meta)} embedding ({vfs})"
+        return f"{paper_row(meta)} embedding{rep.codes_label} ({vfs})"
     if rep.name != "vfs":
-        return f"{paper_row(meta)} embedding, {baseline_skills(meta)}"
+        return f"{paper_row(meta)} embedding{rep.codes_label}, {baseline_skills(meta)}"
     return vfs
 
 
@@ -130,7 +130,8 @@ def _row_note(meta) -> str:
     if label == "oracle VFS":
         return "This row is the oracle VFS: exact critics, oracle skill policies."
     where = (f"the encoder (`{meta.get('repr_dir')}`) was trained offline by `experiments.train_repr` without the "
-             "skills' values" if meta.get("repr_dir") else
+             "skills' values" + (", its codes standardized by their mean and std on its training observations "
+                                  "(`--standardize-codes`)" if rep.standardize else "") if meta.get("repr_dir") else
              "the encoder is trained with the DDQN (`vfs_jax.repr.online`)")
     if rep.name == "vfs":
         return (f"This row: {label} (learned: from `{meta.get('skills')}`, trained by `experiments.train_skills`; "
@@ -341,8 +342,8 @@ def noop_label(meta) -> str:
 
 
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
-MERGE_KEYS = ("preset", "repr", "repr_dim", "critics", "policies", "critic_gate", "action_mask", *NOOP_VARIANTS,
-              "skills", "skills_fingerprint", "seeds")
+MERGE_KEYS = ("preset", "repr", "repr_dim", "repr_standardize", "critics", "policies", "critic_gate", "action_mask",
+              *NOOP_VARIANTS, "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -361,7 +362,8 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     old = json.loads(f.read_text())
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
-    default = {"repr": "vfs", "repr_dim": 13, "critic_gate": False, "action_mask": False, **NOOP_VARIANTS,
+    default = {"repr": "vfs", "repr_dim": 13, "repr_standardize": False, "critic_gate": False, "action_mask": False,
+               **NOOP_VARIANTS,
                "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)

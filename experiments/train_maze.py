@@ -313,9 +313,11 @@ class TaskRun:
         if "learned" in (critics, policies):
             config["skills"] = skills_fingerprint(skills_dir)
         if repr_dir:
-            config["encoder"] = fingerprint(R.load_encoder(repr_dir)[2])
+            config["encoder"] = fingerprint(R.load_encoder(repr_dir, rep.standardize)[2])
         if rep.name != "vfs":
             config.update(repr=rep.name, repr_dim=rep.dim)
+        if rep.standardize:
+            config["repr_standardize"] = True
         self.run = Run(out / task, config, defaults={"ddqn": dataclasses.asdict(DDQNConfig())})
 
     def _eval_fn(self, env, mask=False):
@@ -507,6 +509,10 @@ def main(argv=None):
     ap.add_argument("--repr-dir", default=None,
                     help="train_repr folder of the encoder (default runs/repr/<repr>/<preset>; trained there when "
                          "missing)")
+    ap.add_argument("--standardize-codes", action="store_true",
+                    help="an offline encoder's codes (ae, cpc, vfs+ae, vfs+cpc) read standardized by their mean and "
+                         "std on its training observations (train_repr writes them; a CPC code's rms is ~2.5 against "
+                         "Z(s) in [0, 1]); results in '<repr>_std...' folders, labelled apart")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--sweep", default="preset", metavar="preset|gamma|KEY=V1,V2[;KEY=...]",
                     help="the configs vmapped beside the seeds: the preset's (cpu: one, fixed by the recorded "
@@ -560,7 +566,7 @@ def main(argv=None):
         maze_jobs.lean_parent()
     preset = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     try:
-        rep = R.Repr(a.repr, a.repr_dim)
+        rep = R.Repr(a.repr, a.repr_dim, a.standardize_codes)
     except ValueError as e:
         raise SystemExit(str(e)) from None
     if rep.name != "vfs" and preset.name == "cpu":  # issue 17's cpu preset: one seed, the row's own tasks
@@ -630,6 +636,11 @@ def main(argv=None):
             print(f"no encoder in {repr_dir}: training it (train_repr --method {rep.base} --preset {preset.name})",
                   file=sys.stderr)
             train_repr.main(["--method", rep.base, "--preset", preset.name, "--out", repr_dir, "--dim", str(rep.dim)])
+        if rep.standardize:
+            try:
+                R.load_encoder(repr_dir, True)
+            except ValueError as e:  # an encoder saved without its code stats
+                raise SystemExit(str(e)) from None
     skills_s = None  # seconds this call spent training the skills first (None: they were there)
     if "learned" in (a.critics, a.policies):
         skills_dir = str(pathlib.Path(a.skills or f"runs/skills/{preset.name}"))
@@ -650,7 +661,7 @@ def main(argv=None):
             **{k: getattr(preset.ddqn, k) for k in NOOP_VARIANTS},
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,
-            "repr": a.repr, "repr_dim": rep.dim,
+            "repr": a.repr, "repr_dim": rep.dim, "repr_standardize": rep.standardize,
             "repr_dir": repr_dir or None, "skills_train_s": skills_s,
             "transfer_source": preset.transfer[0] if preset.transfer else None}
     print(f"train_maze preset={preset.name} ({'REDUCED, ' if preset.name != 'full' else ''}"

@@ -6,7 +6,9 @@ from all maze tasks (the skills executed open loop), for the DDQN (`train_maze -
 Collects the transitions (`vfs_jax.repr.dataset`, 10^5 in `cpu` / `full` as in the paper; a held-out set
 from another seed; cached in `--data`, so AE and CPC train on the same ones), trains with `vfs_jax.repr.fit`
 chunk by chunk (orbax checkpoints in `<out>/fit`, re-running resumes), then writes the encoder to
-`<out>/encoder` and metrics (training curve, held-out loss and accuracy) to `<results>/metrics.json`.
+`<out>/encoder` (with its codes' mean and std on the training observations, which
+`train_maze --standardize-codes` reads) and metrics (training curve, held-out loss and accuracy, the codes'
+stats) to `<results>/metrics.json`.
 `smoke` writes under --out only.
 """
 
@@ -142,10 +144,12 @@ def main(argv=None):
     held_out = {"loss": float(np.mean([x[0] for x in parts])),
                 **{k: float(np.mean([x[1][k] for x in parts])) for k in parts[0][1]}, "n": n}
     held_out.update(spread(obj.embed, fs.params["encoder"], held))
-    B.save_encoder(out, a.method, obj.embed, fs.params["encoder"])
+    stats = B.code_stats(obj.embed, fs.params["encoder"], data["obs"])  # for train_maze --standardize-codes
+    B.save_encoder(out, a.method, obj.embed, fs.params["encoder"], stats)
     meta.update(wall_s=time.perf_counter() - t0, data_s=t_data, fit_s=sum(h["seconds"] for h in hist),
                 transitions=len(data["obs"].image), memory_mb=sum(x.nbytes for x in jax.tree.leaves(data)) / 2 ** 20)
-    write_json(results / "metrics.json", {**meta, "held_out": held_out, "curve": hist})
+    codes = {"mean": stats[0].tolist(), "std": stats[1].tolist()}  # per dimension, on the training observations
+    write_json(results / "metrics.json", {**meta, "held_out": held_out, "codes": codes, "curve": hist})
     print(f"held out: {held_out}; wrote {out}/encoder and {results}/metrics.json", file=sys.stderr)
     return held_out
 

@@ -21,6 +21,9 @@ def test_choices_are_checked_with_the_allowed_values():
         R.Repr("ae", 0)
     with pytest.raises(ValueError, match="applies to a baseline encoder"):
         R.Repr("vfs", 26)
+    for name in ("vfs", "raw", "vae", "curl", "vfs+vae"):
+        with pytest.raises(ValueError, match="--standardize-codes applies to an offline encoder"):
+            R.Repr(name, standardize=True)
 
 
 @pytest.mark.parametrize("name,dim,critics,policies,sub,row", [
@@ -38,6 +41,22 @@ def test_sub_folders_and_paper_rows(name, dim, critics, policies, sub, row):
     rep = R.Repr(name, dim)
     assert rep.sub(critics, policies) == sub
     assert rep.paper_row() == row
+
+
+def test_standardized_codes_have_their_own_folders_and_labels():
+    from experiments import maze_summary, maze_tables
+
+    assert R.Repr("cpc", standardize=True).sub("learned", "learned") == "cpc_std_learned"
+    assert R.Repr("ae", 26, True).sub("oracle", "oracle") == "ae_26_std"
+    assert R.Repr("vfs+cpc", standardize=True).sub("learned", "learned") == "vfs_cpc_std_learned"
+    meta = {"repr": "vfs+cpc", "critics": "learned", "policies": "learned", "critic_gate": True, "noop_targets": True,
+            "noop_augment": 0.3}
+    std = {**meta, "repr_standardize": True}
+    assert "standardized codes" not in maze_summary._label(meta)[0]
+    assert maze_summary._label(std)[0] == "VFS + CPC (learned critics, learned policies, standardized codes)"
+    assert maze_summary._label(std)[1] == "VFS + CPC"  # beside the paper's row all the same
+    assert "standardized codes" in maze_tables.vfs_label(std) and "--standardize-codes" in maze_tables.row_note(
+        {**std, "repr_dir": "runs/repr/cpc/cpu"})
 
 
 def test_the_cpu_preset_trains_each_kind_of_row_on_its_tables_tasks():

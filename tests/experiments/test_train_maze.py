@@ -284,6 +284,18 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
 
 
+def test_standardize_codes_is_refused_without_an_offline_encoder_or_its_stats(tmp_path):
+    from vfs_jax.repr import baselines as B
+
+    with pytest.raises(SystemExit, match="--standardize-codes applies to an offline encoder"):
+        T.main(["--preset", "smoke", "--repr", "vae", "--standardize-codes"])
+    obj = B.make("cpc", dim=13, size=7)
+    B.save_encoder(tmp_path, "cpc", obj.embed, obj.init(jax.random.PRNGKey(0))["encoder"])  # no stats
+    with pytest.raises(SystemExit, match="holds no code stats"):
+        T.main(["--preset", "smoke", "--repr", "cpc", "--repr-dir", str(tmp_path), "--standardize-codes",
+                "--out", str(tmp_path / "runs")])
+
+
 def test_noop_targets_are_the_default_with_the_gate_and_other_choices_are_labelled_kept_apart_or_refused(tmp_path):
     from experiments import maze_summary
     from experiments.maze_tables import noop_defaults, other_kind, row_note

@@ -104,3 +104,33 @@ def test_each_objective_loss_drops_on_a_fixed_dataset(data, method, tmp_path):
     assert name == method and embed == obj.embed
     o = jax.tree.map(lambda x: x[:5], data["obs"])
     chex.assert_trees_all_close(embed(params, o), obj.embed(fs.params["encoder"], o), atol=1e-6)
+
+
+def test_standardized_codes_have_mean_0_and_std_1_on_the_stats_data(data, tmp_path):
+    """`code_stats` + `load_encoder(standardize=True)`: the same encoder, its last layer rescaled so the codes of the
+    observations the stats came from have mean 0 and std 1 per dimension; each code is the raw one standardized."""
+    obj = B.make("cpc", dim=6, size=7)
+    params = obj.init(jax.random.PRNGKey(3))["encoder"]
+    obs = data["obs"]
+    mean, std = B.code_stats(obj.embed, params, obs, batch=100)  # batches that do not divide the 384 observations
+    raw = np.asarray(obj.embed(params, obs))
+    chex.assert_shape((mean, std), (6,))
+    np.testing.assert_allclose(mean, raw.mean(0), atol=1e-5)
+    np.testing.assert_allclose(std, raw.std(0), rtol=1e-4)
+    B.save_encoder(tmp_path, "cpc", obj.embed, params, (mean, std))
+    _, embed, sp = B.load_encoder(tmp_path, standardize=True)
+    z = np.asarray(embed(sp, obs))
+    np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-4)
+    np.testing.assert_allclose(z.std(0), 1.0, rtol=1e-3)
+    np.testing.assert_allclose(z, (raw - mean) / std, rtol=1e-4, atol=1e-4)
+    _, _, rp = B.load_encoder(tmp_path)  # the raw codes unless asked
+    chex.assert_trees_all_close(embed(rp, obs), raw, atol=1e-6)
+    with pytest.raises(ValueError, match=r"stats must be \(mean, std\) of shape \(6,\)"):
+        B.save_encoder(tmp_path, "cpc", obj.embed, params, (mean[:3], std))
+
+
+def test_standardizing_an_encoder_saved_without_stats_names_the_fix(tmp_path):
+    obj = B.make("ae", dim=4, size=7)
+    B.save_encoder(tmp_path, "ae", obj.embed, obj.init(jax.random.PRNGKey(0))["encoder"])
+    with pytest.raises(ValueError, match="holds no code stats.*train_repr --method ae"):
+        B.load_encoder(tmp_path, standardize=True)

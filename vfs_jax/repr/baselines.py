@@ -7,7 +7,9 @@ of observation transitions {"obs", "next"} (`vfs_jax.repr.dataset`), and `embed`
 - `CPC`: InfoNCE (van den Oord et al. 2018) between an observation's embedding and the next one's along
   a skill rollout, a bilinear score, the batch's other next observations as negatives.
 Trained offline by `vfs_jax.repr.fit`; `save_encoder` / `load_encoder` put the encoder on disk for the
-DDQN (`experiments.train_maze --repr`).
+DDQN (`experiments.train_maze --repr`), with its codes' per-dimension mean and std on the training data
+(`code_stats`), so the DDQN can read them standardized (`load_encoder(standardize=True)`): a CPC code's
+scale is whatever InfoNCE left (rms ~2.5, up to ~8), against Z(s) in [0, 1].
 """
 
 import json
@@ -127,29 +129,60 @@ def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES)
 INFO = "encoder.json"
 
 
-def save_encoder(out, method: str, embed: Encoder, params) -> pathlib.Path:
-    """Write a trained encoder to `<out>/encoder` (orbax) with its construction in `<out>/encoder.json`."""
+def code_stats(embed: Encoder, params, obs: SkillObs, batch: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """(mean, std) f32[dim] of the encoder's codes over `obs` (the training observations), in batches."""
+    f = jax.jit(lambda o: embed(params, o))
+    n = len(obs.image)
+    codes = np.concatenate([np.asarray(f(jax.tree.map(lambda x: x[i:i + batch], obs))) for i in range(0, n, batch)])
+    return codes.mean(0).astype(np.float32), codes.std(0).astype(np.float32)
+
+
+def standardized(params, mean, std, floor: float = 1e-6):
+    """The encoder's params with (code - mean) / std folded into its last dense layer (`GridEncoder.fc1`):
+    the same encoder, codes of mean 0 and std 1 per dimension on the data the stats came from."""
+    mean, std = np.asarray(mean, np.float32), np.maximum(np.asarray(std, np.float32), floor)
+    fc = params["params"]["fc1"]
+    fc1 = {"kernel": np.asarray(fc["kernel"]) / std, "bias": (np.asarray(fc["bias"]) - mean) / std}
+    return {**params, "params": {**params["params"], "fc1": fc1}}
+
+
+def save_encoder(out, method: str, embed: Encoder, params, stats=None) -> pathlib.Path:
+    """Write a trained encoder to `<out>/encoder` (orbax) with its construction in `<out>/encoder.json`, and
+    `stats` (`code_stats`: mean, std) there when given."""
     import orbax.checkpoint as ocp
 
     out = pathlib.Path(out)
     path = (out / "encoder").resolve()
     with ocp.StandardCheckpointer() as ck:
         ck.save(path, params, force=True)
-    (out / INFO).write_text(json.dumps({"method": method, "dim": embed.dim, "size": embed.size,
-                                        "features": embed.features, "hidden": embed.hidden}))
+    info = {"method": method, "dim": embed.dim, "size": embed.size, "features": embed.features, "hidden": embed.hidden}
+    if stats is not None:
+        mean, std = (np.asarray(x, np.float32) for x in stats)
+        if mean.shape != (embed.dim,) or std.shape != (embed.dim,):
+            raise ValueError(f"stats must be (mean, std) of shape ({embed.dim},), got {mean.shape}, {std.shape}")
+        info.update(code_mean=mean.tolist(), code_std=std.tolist())
+    (out / INFO).write_text(json.dumps(info))
     return path
 
 
-def load_encoder(out) -> tuple[str, Encoder, dict]:
-    """(method, embed, params) of a `train_repr --out` folder; a clear error when it is missing."""
+def load_encoder(out, standardize: bool = False) -> tuple[str, Encoder, dict]:
+    """(method, embed, params) of a `train_repr --out` folder; a clear error when it is missing. `standardize`:
+    the codes come out standardized by the stats `save_encoder` wrote (`standardized`)."""
     import orbax.checkpoint as ocp
 
     out = pathlib.Path(out)
     if not (out / INFO).exists():
         raise FileNotFoundError(f"{out / INFO} not found: run `python -m experiments.train_repr --out {out}` first")
     info = json.loads((out / INFO).read_text())
+    if standardize and "code_std" not in info:
+        raise ValueError(f"{out / INFO} holds no code stats (written before session 38): re-run "
+                         f"`python -m experiments.train_repr --method {info['method']} --out {out}` (it resumes the "
+                         "fit and writes them), or read the raw codes (standardize=False)")
     embed = Encoder(info["dim"], info["size"], info["features"], info["hidden"])
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, embed.init(jax.random.PRNGKey(0)))
     with ocp.StandardCheckpointer() as ck:
         params = ck.restore((out / "encoder").resolve(), abstract)
-    return info["method"], embed, jax.tree.map(np.asarray, params)
+    params = jax.tree.map(np.asarray, params)
+    if standardize:
+        params = standardized(params, info["code_mean"], info["code_std"])
+    return info["method"], embed, params

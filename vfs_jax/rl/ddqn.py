@@ -189,8 +189,9 @@ class Trainer:
 
     def __post_init__(self):
         if self.online and self.cfg.critic_gate and not self.gate_apart:
-            raise ValueError("Trainer: DDQNConfig.critic_gate reads Z(s); an online encoder's replay holds "
-                             f"observations ({type(self.embed).__name__}), so pass the skills' critics (Trainer.critics)")
+            raise ValueError("Trainer: DDQNConfig.critic_gate reads Z(s); an online encoder's replay "
+                             f"holds observations ({type(self.embed).__name__}), so pass the skills' critics "
+                             "(Trainer.critics)")
         if self.cfg.action_mask and (self.online or self.gate_apart):
             raise ValueError("Trainer: DDQNConfig.action_mask masks Q by the Z(s) in the DDQN's input; this one "
                              f"({type(self.embed).__name__}{', online' if self.online else ''}) holds none")
