@@ -5,9 +5,9 @@ zero-shot rows run the 7x7-trained policy on a 25x25 MultiRoom. (The VFS + X com
 their parts: `tests/repr/test_online.py` trains one under the DDQN, `test_maze_reprs.py` builds each.)
 
 Each run is compile-bound (~85-140 s on 2 cores). CI runs one offline (CPC) baseline end to end here, on the
-oracle skills, and one online (CURL: auxiliary loss and augmentation) over the learned skills it is gated by
-(tests/experiments/test_train_skills.py); AE, Raw, VAE and CURL here, whose losses and updates are tested on their
-own in tests/repr, run end to end under `make test-slow`."""
+oracle skills, its codes standardized (`--standardize-codes`), and one online (CURL: auxiliary loss and
+augmentation) over the learned skills it is gated by (tests/experiments/test_train_skills.py); AE, Raw, VAE and
+CURL here, whose losses and updates are tested on their own in tests/repr, run end to end under `make test-slow`."""
 
 import json
 
@@ -24,17 +24,19 @@ CI_E2E = ("cpc",)  # CURL runs end to end in CI over the learned, gated skills (
 def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
     args = ["--preset", "smoke", "--repr", rep, "--policies", "oracle", "--out", str(tmp_path / "maze")]
-    T.main(args + (["--repr-dir", str(enc)] if rep in ("ae", "cpc") else []))
-    res = tmp_path / "maze" / "results" / rep
+    std = rep == "cpc"  # CI's offline run reads its codes standardized: the stats train_repr wrote, end to end
+    T.main(args + (["--repr-dir", str(enc)] if rep in ("ae", "cpc") else []) + (["--standardize-codes"] if std else []))
+    res = tmp_path / "maze" / "results" / (rep + ("_std" if std else ""))
     t1 = json.loads((res / "table1.json").read_text())
     assert t1["repr"] == rep and t1["repr_dim"] == 13 and T.PRESETS["smoke"].tasks[0] in t1["rows"]
+    assert t1["repr_standardize"] == std
     md = (res / "table1.md").read_text()
     assert f"paper {PAPER_NAMES[rep]}" in md and "REDUCED" in md
     t2 = json.loads((res / "table2.json").read_text())
     assert "MultiRoom-N2-S4" in t2["rows"]
     if rep in ("ae", "cpc"):
         info = json.loads((enc / "encoder.json").read_text())
-        assert info["method"] == rep and info["dim"] == 13 and info["size"] == 25
+        assert info["method"] == rep and info["dim"] == 13 and info["size"] == 25 and len(info["code_std"]) == 13
         m = json.loads((enc / "results" / "metrics.json").read_text())
         assert m["reduced"] and m["transitions"] == R.PRESETS["smoke"].transitions and len(m["curve"]) == 2
         assert t1["repr_dir"] == str(enc) and "trained offline" in md
