@@ -42,8 +42,14 @@ class Repr:
         if self.dim != DIM and self.name == "vfs":
             raise ValueError("--repr-dim applies to a baseline encoder; Z(s) has one value per skill (13)")
         if self.standardize and not self.offline:
-            raise ValueError("--standardize-codes applies to an offline encoder's codes (--repr "
-                             f"{', '.join(OFFLINE + tuple(f'vfs+{x}' for x in OFFLINE))}); got --repr {self.name}")
+            offline = ", ".join(r for r in REPRS if r.split("+")[-1] in OFFLINE)
+            raise ValueError(f"--standardize-codes applies to an offline encoder's codes (--repr {offline}); "
+                             f"got --repr {self.name}")
+
+    @classmethod
+    def of(cls, meta: dict) -> "Repr":
+        """The choice a results file's meta records ("repr", "repr_dim", "repr_standardize"; absent: the default)."""
+        return cls(meta.get("repr", "vfs"), meta.get("repr_dim", DIM), bool(meta.get("repr_standardize")))
 
     @property
     def base(self) -> str:

@@ -16,7 +16,7 @@ import json
 import pathlib
 
 from experiments import runinfo
-from experiments.maze_reprs import DIM, Repr
+from experiments.maze_reprs import Repr
 from experiments.maze_tables import NOOP_EVAL, T2_NAMES, baseline_skills, noop_label, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ TABLES = (("Table 1: success rate", "table1", "table1_success", "success", EPS),
 
 def _label(meta) -> tuple[str, str]:
     """(our row's label, the paper's row name) of a results file's meta."""
-    rep = Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM), bool(meta.get("repr_standardize")))
+    rep = Repr.of(meta)
     c, p = meta.get("critics", "oracle"), meta.get("policies", "oracle")
     gate = bool(meta.get("critic_gate"))
     skills = "oracle" if (c, p) == ("oracle", "oracle") else f"{c} critics, {p} policies"

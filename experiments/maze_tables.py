@@ -59,9 +59,9 @@ def _earlier(meta, rows) -> str:
 
 
 def _repr(meta):
-    from experiments.maze_reprs import DIM, Repr
+    from experiments.maze_reprs import Repr
 
-    return Repr(meta.get("repr", "vfs"), meta.get("repr_dim", DIM), bool(meta.get("repr_standardize")))
+    return Repr.of(meta)
 
 
 def paper_row(meta) -> str:

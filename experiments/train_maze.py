@@ -511,8 +511,8 @@ def main(argv=None):
                          "missing)")
     ap.add_argument("--standardize-codes", action="store_true",
                     help="an offline encoder's codes (ae, cpc, vfs+ae, vfs+cpc) read standardized by their mean and "
-                         "std on its training observations (train_repr writes them; a CPC code's rms is ~2.5 against "
-                         "Z(s) in [0, 1]); results in '<repr>_std...' folders, labelled apart")
+                         "std on its training observations (train_repr writes them; a CPC code's std is 2.2-3.2, "
+                         "Z(s) lies in [0, 1]); results in '<repr>_std...' folders, labelled apart")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--sweep", default="preset", metavar="preset|gamma|KEY=V1,V2[;KEY=...]",
                     help="the configs vmapped beside the seeds: the preset's (cpu: one, fixed by the recorded "

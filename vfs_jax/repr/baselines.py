@@ -9,7 +9,8 @@ of observation transitions {"obs", "next"} (`vfs_jax.repr.dataset`), and `embed`
 Trained offline by `vfs_jax.repr.fit`; `save_encoder` / `load_encoder` put the encoder on disk for the
 DDQN (`experiments.train_maze --repr`), with its codes' per-dimension mean and std on the training data
 (`code_stats`), so the DDQN can read them standardized (`load_encoder(standardize=True)`): a CPC code's
-scale is whatever InfoNCE left (rms ~2.5, up to ~8), against Z(s) in [0, 1].
+scale is whatever InfoNCE left (per-dimension std 2.2-3.2 in `results/repr/cpc/metrics.json`), against
+Z(s) in [0, 1].
 """
 
 import json
