@@ -39,11 +39,16 @@
 #   (default raw vfs+raw vfs+vae vae:26 vae:65 curl:26 curl:65) with ${JOBS_REPR:-6} jobs each, until WALL_S (default
 #   570) seconds from the start; checkpoints in runs/gpu_s33 on the machine (a second call on a warm machine resumes;
 #   a row is done once its top-level table1.json is written; `touch runs/gpu_s33/done_vfs` first skips the VFS part)
+# PART s39 (issues 13, 17): `train_maze --preset full` on KC7 with Table 2 over the carried cpu-preset skills (the
+#   current learner: no-op targets at augmented states), then the `cpu`-preset runs of RUNS ('NAME:ARGS;NAME:ARGS',
+#   ARGS passed to train_maze, e.g. 'curl:--repr curl'), ${JOBS_REPR:-6} jobs each, until WALL_S (default 570) s from
+#   the start; checkpoints in runs/gpu_s39 on the machine (a second call on a warm machine resumes and skips what
+#   finished)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32|s33) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32, s33" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32|s33|s39) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32, s33, s39" >&2; exit 2 ;; esac
 t_start=$(date +%s)
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
@@ -145,6 +150,26 @@ case $part in
         --out "runs/gpu_s33/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
         && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" 2>/dev/null && touch "runs/gpu_s33/done_$name"
       mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s33/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
+    done ;;
+  s39)
+    sk=${SKILLS:-runs/skills/cpu}
+    left() { echo $(( t_start + ${WALL_S:-570} - $(date +%s) )); }
+    mkdir -p runs/gpu_s39
+    if [ ! -e runs/gpu_s39/done_kc7 ]; then
+      step "$(left)" experiments.train_maze --preset full --skills "$sk" --tasks KeyCorridorGoal-S6R3 \
+        --out runs/gpu_s39/vfs --results "$out/maze_full_kc7"
+      [ -e "$out/maze_full_kc7/table2.json" ] && touch runs/gpu_s39/done_kc7
+    fi
+    IFS=';' read -r -a runs <<< "${RUNS:-}"
+    for spec in "${runs[@]}"; do
+      name=${spec%%:*}; args=${spec#*:}
+      [ -e "runs/gpu_s39/done_$name" ] && continue
+      t=$(left); [ "$t" -lt 90 ] && { echo "s39: $t s left, $name not started" | tee -a "$log"; break; }
+      # shellcheck disable=SC2086
+      step "$t" experiments.train_maze --preset cpu --skills "$sk" $args --jobs "${JOBS_REPR:-6}" \
+        --out "runs/gpu_s39/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
+        && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" 2>/dev/null && touch "runs/gpu_s39/done_$name"
+      mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s39/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
     done ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
