@@ -165,6 +165,9 @@ case $part in
       name=${spec%%:*}; args=${spec#*:}
       [ -e "runs/gpu_s39/done_$name" ] && continue
       t=$(left); [ "$t" -lt 90 ] && { echo "s39: $t s left, $name not started" | tee -a "$log"; break; }
+      # an earlier call's tables (committed under results/gpu_s39) merge with this call's rows
+      [ -d "results/gpu_s39/maze_cpu/$name" ] && [ ! -e "$out/maze_cpu/$name" ] && mkdir -p "$out/maze_cpu" \
+        && cp -r "results/gpu_s39/maze_cpu/$name" "$out/maze_cpu/" && rm -rf "$out/maze_cpu/$name/logs"
       # shellcheck disable=SC2086
       step "$t" experiments.train_maze --preset cpu --skills "$sk" $args --jobs "${JOBS_REPR:-6}" \
         --out "runs/gpu_s39/$name" --results "$out/maze_cpu/$name" && [ -e "$out/maze_cpu/$name/table1.json" ] \
