@@ -103,19 +103,26 @@ def main(argv=None):
     ap.add_argument("--data", default=None,
                     help="transitions cache (.npz; default runs/repr/transitions_<preset>_seed<seed>.npz, shared by "
                          "the methods; collected when missing; smoke: none)")
+    ap.add_argument("--cpc-negatives", choices=B.CPC_NEGATIVES, default=None,
+                    help="CPC's negatives: the batch's other next observations (batch, the default) or those and the "
+                         "anchor's own observation (batch+present: a code must move with the skill's effect)")
     a = ap.parse_args(argv)
+    if a.cpc_negatives and a.method != "cpc":
+        raise SystemExit(f"--cpc-negatives applies to --method cpc, got --method {a.method}")
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     if a.dim is not None:
         if a.dim < 1:
             raise SystemExit(f"--dim must be >= 1, got {a.dim}")
         p = dataclasses.replace(p, dim=a.dim)
-    out = pathlib.Path(a.out) if a.out else default_out(a.method, p.name, p.dim)
-    suffix = "" if p.dim == 13 else f"_{p.dim}"
+    neg = "_present" if a.cpc_negatives == "batch+present" else ""  # the option's encoder and metrics apart
+    out = pathlib.Path(a.out) if a.out else default_out(a.method + neg, p.name, p.dim)
+    suffix = neg + ("" if p.dim == 13 else f"_{p.dim}")
     results = pathlib.Path(a.results) if a.results else (
         out / "results" if p.name == "smoke" else ROOT / "results" / "repr" / f"{a.method}{suffix}")
     command = " ".join(["python -m experiments.train_repr", *(argv if argv is not None else sys.argv[1:])])
+    obj = B.make(a.method, p.dim, negatives=a.cpc_negatives)
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
-            "command": command, "method": a.method, "dim": p.dim}
+            "command": command, "method": a.method, "dim": p.dim, **B.objective_options(obj)}
     print(f"train_repr {a.method} preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} on {meta['backend']}",
           file=sys.stderr)
     t0 = time.perf_counter()
@@ -125,11 +132,11 @@ def main(argv=None):
     data, held = transitions(p, a.seed, cache)
     t_data = time.perf_counter() - t0
     print(f"{len(data['obs'].image)} transitions ({t_data:.0f} s)", file=sys.stderr)
-    obj = B.make(a.method, p.dim)
     fit = OfflineFit(p.fit, obj)
     run = Run(out / "fit", {"preset": p.name, "method": a.method, "dim": p.dim, "tasks": p.tasks,
                             "transitions": p.transitions, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
-                            "seed": a.seed})
+                            "seed": a.seed, **B.objective_options(obj)},
+              defaults={"negatives": "batch"} if a.method == "cpc" else None)  # CPC fits before the option
     data_dev = jax.device_put(data)
     chunk = jax.jit(fit.chunk)
     rec = lambda m: {k: float(v) for k, v in m.items() if k not in ("nan_step", "updates")}
@@ -145,7 +152,7 @@ def main(argv=None):
                 **{k: float(np.mean([x[1][k] for x in parts])) for k in parts[0][1]}, "n": n}
     held_out.update(spread(obj.embed, fs.params["encoder"], held))
     stats = B.code_stats(obj.embed, fs.params["encoder"], data["obs"])  # for train_maze --standardize-codes
-    B.save_encoder(out, a.method, obj.embed, fs.params["encoder"], stats)
+    B.save_encoder(out, a.method, obj.embed, fs.params["encoder"], stats, B.objective_options(obj))
     meta.update(wall_s=time.perf_counter() - t0, data_s=t_data, fit_s=sum(h["seconds"] for h in hist),
                 transitions=len(data["obs"].image), memory_mb=sum(x.nbytes for x in jax.tree.leaves(data)) / 2 ** 20)
     codes = {"mean": stats[0].tolist(), "std": stats[1].tolist()}  # per dimension, on the training observations

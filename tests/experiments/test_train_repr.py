@@ -44,6 +44,11 @@ def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
         assert t1["repr_dir"] is None and "trained with the DDQN" in md
 
 
+def test_train_repr_refuses_cpc_negatives_for_another_method():
+    with pytest.raises(SystemExit, match="--cpc-negatives applies to --method cpc"):
+        R.main(["--method", "ae", "--preset", "smoke", "--cpc-negatives", "batch+present"])
+
+
 def test_a_baseline_refuses_the_critics_options_it_cannot_use():
     with pytest.raises(SystemExit, match="--critics learned is read by the critic gate only"):
         T.main(["--preset", "smoke", "--repr", "ae", "--critics", "learned", "--no-critic-gate"])

@@ -37,6 +37,36 @@ def test_info_nce_on_a_hand_example():
     assert acc2 == 0.0 and loss2 > loss
 
 
+def test_info_nce_with_the_present_as_a_negative():
+    b, s = 4, 3.0
+    a, p = s * jnp.eye(b), jnp.eye(b)
+    present = 0.5 * jnp.eye(b)  # each row's present scores s / 2 against its anchor, the others 0
+    loss, acc = B.info_nce(a, p, jnp.eye(b), present)
+    # one more candidate per row: -log(e^s / (e^s + (b - 1) + e^(s/2)))
+    np.testing.assert_allclose(loss, np.log1p(((b - 1) + np.exp(s / 2)) * np.exp(-s)), rtol=1e-5)
+    assert acc == 1.0
+    # a code that does not move along the pair (next == present) cannot tell its positive from the present:
+    # at best a tie, so the loss is at least log 2 however the batch's other rows score
+    tied, acc_tied = B.info_nce(a, p, jnp.eye(b), p)
+    assert float(tied) >= np.log(2) - 1e-6
+    # the objective reads its anchor as the present only with negatives="batch+present"
+    za = jnp.eye(3)
+    batch_only = B.info_nce(za, za, jnp.eye(3))[0]
+    with_present = B.info_nce(za, za, jnp.eye(3), za)[0]
+    assert float(with_present) > float(batch_only)
+
+
+def test_cpc_negatives_are_checked_and_recorded():
+    assert B.make("cpc").negatives == "batch"  # the tables' encoders; batch+present is the option
+    assert B.make("cpc", negatives="batch+present").negatives == "batch+present"
+    assert B.objective_options(B.make("cpc", negatives="batch+present")) == {"negatives": "batch+present"}
+    assert B.objective_options(B.make("ae")) == {}
+    with pytest.raises(ValueError, match="CPC.negatives must be one of .*batch\\+present"):
+        B.CPC(negatives="layout")
+    with pytest.raises(ValueError, match="negatives applies to CPC only"):
+        B.make("ae", negatives="batch")
+
+
 def test_reconstruction_loss_is_zero_when_exact_and_log_k_when_uniform():
     img = jnp.array([[[2, 1, 0], [10, 3, 3]]], jnp.uint8)[None]  # [1, 1, 2, 3]: a wall, the agent facing up
     obs = SkillObs(image=img, carrying=jnp.array([[5, 4]], jnp.uint8))

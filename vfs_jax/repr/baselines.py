@@ -5,7 +5,11 @@ of observation transitions {"obs", "next"} (`vfs_jax.repr.dataset`), and `embed`
 
 - `AE`: reconstruct every cell's (type, colour, state) and the carried object (cross-entropy).
 - `CPC`: InfoNCE (van den Oord et al. 2018) between an observation's embedding and the next one's along
-  a skill rollout, a bilinear score, the batch's other next observations as negatives.
+  a skill rollout, a bilinear score, the batch's other next observations as negatives; with
+  `negatives="batch+present"` also the anchor's own observation. The batch's others come from other layouts,
+  which a code that only names the layout tells apart (the default's codes: consecutive states 0.06 of a random
+  pair's distance apart); the present differs from the positive only by the skill's effect (0.13 apart, session
+  39, which did not make the DDQN over VFS + CPC learn: docs/BENCHMARKS.md).
 Trained offline by `vfs_jax.repr.fit`; `save_encoder` / `load_encoder` put the encoder on disk for the
 DDQN (`experiments.train_maze --repr`), with its codes' per-dimension mean and std on the training data
 (`code_stats`), so the DDQN can read them standardized (`load_encoder(standardize=True)`): a CPC code's
@@ -28,6 +32,7 @@ from vfs_jax.repr.encoders import FEATURES, SIZE, Encoder, GridDecoder, padded
 from vfs_jax.vfs import SkillObs
 
 METHODS = ("ae", "cpc")
+CPC_NEGATIVES = ("batch", "batch+present")  # `CPC.negatives`: what each anchor's positive is told apart from
 
 
 def reconstruction_loss(cells, carry, obs: SkillObs) -> jax.Array:
@@ -62,10 +67,13 @@ def gaussian_latent(out, dim: int, key) -> tuple[jax.Array, jax.Array]:
     return z, 0.5 * (jnp.exp(logvar) + mean ** 2 - 1.0 - logvar).sum(-1).mean()
 
 
-def info_nce(anchors, positives, w) -> tuple[jax.Array, jax.Array]:
+def info_nce(anchors, positives, w, present=None) -> tuple[jax.Array, jax.Array]:
     """(loss, accuracy): InfoNCE with bilinear scores s_ij = a_i W p_j; row i's positive is p_i, the other
-    rows' positives its negatives. Accuracy: how often the positive scores highest."""
+    rows' positives its negatives, and with `present` [B, d] also present_i (its score a_i W present_i, one
+    more candidate per row). Accuracy: how often the positive scores highest."""
     scores = anchors @ w @ positives.T
+    if present is not None:
+        scores = jnp.concatenate([scores, jnp.einsum("id,de,ie->i", anchors, w, present)[:, None]], axis=1)
     labels = jnp.arange(anchors.shape[0])
     loss = optax.softmax_cross_entropy_with_integer_labels(scores, labels).mean()
     return loss, (jnp.argmax(scores, axis=-1) == labels).mean()
@@ -106,9 +114,16 @@ class AE(_Objective):
 
 @dataclass(frozen=True)
 class CPC(_Objective):
-    """Contrastive predictive coding over one step: InfoNCE between Z(o_t) and Z(o_t+1)."""
+    """Contrastive predictive coding over one step: InfoNCE between Z(o_t) and Z(o_t+1); `negatives`: the
+    batch's other next observations ("batch", the default), or those and o_t itself ("batch+present")."""
 
+    negatives: str = "batch"
     name = "cpc"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.negatives not in CPC_NEGATIVES:
+            raise ValueError(f"CPC.negatives must be one of {CPC_NEGATIVES}, got {self.negatives!r}")
 
     def init(self, key):
         return {"encoder": self.embed.init(key), "w": jnp.eye(self.dim, dtype=jnp.float32)}
@@ -116,15 +131,20 @@ class CPC(_Objective):
     def loss(self, params, batch, key):
         za = self.embed(params["encoder"], batch["obs"])
         zp = self.embed(params["encoder"], batch["next"])
-        loss, acc = info_nce(za, zp, params["w"])
+        loss, acc = info_nce(za, zp, params["w"], za if self.negatives == "batch+present" else None)
         return loss, {"accuracy": acc}
 
 
-def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES):
-    """The objective of a baseline by name; a ValueError names the allowed ones."""
+def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES, negatives: str | None = None):
+    """The objective of a baseline by name; a ValueError names the allowed ones. `negatives`: CPC's
+    (`CPC_NEGATIVES`; default "batch")."""
     if method not in METHODS:
         raise ValueError(f"representation method must be one of {METHODS}, got {method!r}")
-    return {"ae": AE, "cpc": CPC}[method](dim, size, features)
+    if method == "cpc":
+        return CPC(dim, size, features, negatives or "batch")
+    if negatives is not None:
+        raise ValueError(f"negatives applies to CPC only, got method {method!r}")
+    return AE(dim, size, features)
 
 
 INFO = "encoder.json"
@@ -147,16 +167,23 @@ def standardized(params, mean, std, floor: float = 1e-6):
     return {**params, "params": {**params["params"], "fc1": fc1}}
 
 
-def save_encoder(out, method: str, embed: Encoder, params, stats=None) -> pathlib.Path:
+def objective_options(obj) -> dict:
+    """What an objective was trained with beyond its method and size ({"negatives": ...} for CPC, {} for AE):
+    kept in its run config, metrics and encoder.json."""
+    return {"negatives": obj.negatives} if isinstance(obj, CPC) else {}
+
+
+def save_encoder(out, method: str, embed: Encoder, params, stats=None, options=None) -> pathlib.Path:
     """Write a trained encoder to `<out>/encoder` (orbax) with its construction in `<out>/encoder.json`, and
-    `stats` (`code_stats`: mean, std) there when given."""
+    `stats` (`code_stats`: mean, std) and the objective's `options` (`objective_options`) there when given."""
     import orbax.checkpoint as ocp
 
     out = pathlib.Path(out)
     path = (out / "encoder").resolve()
     with ocp.StandardCheckpointer() as ck:
         ck.save(path, params, force=True)
-    info = {"method": method, "dim": embed.dim, "size": embed.size, "features": embed.features, "hidden": embed.hidden}
+    info = {"method": method, "dim": embed.dim, "size": embed.size, "features": embed.features, "hidden": embed.hidden,
+            **(options or {})}
     if stats is not None:
         mean, std = (np.asarray(x, np.float32) for x in stats)
         if mean.shape != (embed.dim,) or std.shape != (embed.dim,):

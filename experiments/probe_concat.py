@@ -1,0 +1,155 @@
+"""Probe why the DDQN over VFS + X does not learn (issue 17, session 39): the cpu preset's learner on one task
+for a few chunks, reading [Z(s), X(s)] for several X, and printing each chunk's training success and mean Q.
+
+    python -m experiments.probe_concat [--task MultiRoom-N4-S5] [--variants vfs,zero,same,layout,cpc]
+        [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--n-step N] [--no-noop-targets]
+        [--fixed-layouts] [--json PATH]
+
+X: `zero` (13 zeros: the Concat path with no information), `same` (Z(s) again), `layout` (a fixed random
+projection of the wall map: names the layout, says nothing of the state), `cpc` (the offline CPC encoder of
+`--cpc-dir`, times `--scale`), `vfs` (Z(s) alone). The skills are the learned ones of `--skills` with their critic
+gate and the preset's no-op targets, as in `make train-maze`. `--fixed-layouts` keeps the env pool's layouts
+for the whole run (never refreshed), to tell generalisation over layouts from learning at all. REDUCED: one seed,
+a few chunks; training success is over the episodes each chunk ends (epsilon-greedy).
+"""
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from envs.maze import autoreset as AR
+from envs.maze import constants as C
+from experiments import maze_reprs as R
+from experiments import runinfo
+from experiments import train_maze as T
+from vfs_jax.repr.encoders import SIZE, Concat, padded
+
+VARIANTS = ("vfs", "zero", "same", "layout", "cpc")
+
+
+@dataclasses.dataclass(frozen=True)
+class Derived:
+    """X(s) with no params of its own, from Z(s) (`zero`, `same`) or the observation's walls (`layout`)."""
+
+    z: object
+    z_params: object
+    kind: str
+
+    @property
+    def dim(self) -> int:
+        return self.z.dim
+
+    def init(self, key):
+        return ()
+
+    def __call__(self, params, obs):
+        if self.kind == "layout":
+            walls = (padded(obs, SIZE).image[..., 0] == C.WALL).astype(jnp.float32)
+            proj = jax.random.normal(jax.random.PRNGKey(7), (SIZE * SIZE, self.dim)) / 5.0
+            return walls.reshape(walls.shape[:-2] + (SIZE * SIZE,)) @ proj
+        z = self.z(self.z_params, obs).astype(jnp.float32)
+        return jnp.zeros_like(z) if self.kind == "zero" else z
+
+    def aux_loss(self, *_):
+        return jnp.float32(0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scaled:
+    """A frozen encoder's codes times `s`."""
+
+    x: object
+    s: float
+
+    @property
+    def dim(self) -> int:
+        return self.x.dim
+
+    def init(self, key):
+        return self.x.init(key)
+
+    def __call__(self, params, obs):
+        return self.x(params, obs) * self.s
+
+    def aux_loss(self, *_):
+        return jnp.float32(0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Probe:
+    """What `train_maze._compiled` asks of a representation: `build` and `input_has_z`."""
+
+    kind: str
+    cpc_dir: str = ""
+    scale: float = 1.0
+    input_has_z = True
+
+    def build(self, z, z_params, repr_dir=""):
+        if self.kind == "vfs":
+            return z, z_params
+        if self.kind == "cpc":
+            _, x, x_params = R.load_encoder(self.cpc_dir)
+            return Concat(z, Scaled(x, self.scale) if self.scale != 1.0 else x), (z_params, x_params)
+        return Concat(z, Derived(z, z_params, self.kind)), (z_params, ())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--task", default="MultiRoom-N4-S5", choices=T.TABLE1)
+    ap.add_argument("--variants", default="vfs,zero,same,layout,cpc")
+    ap.add_argument("--chunks", type=int, default=6)
+    ap.add_argument("--skills", default="runs/skills/cpu")
+    ap.add_argument("--cpc-dir", default="runs/repr/cpc/cpu")
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--gamma", type=float, default=None)
+    ap.add_argument("--n-step", type=int, default=1)
+    ap.add_argument("--no-noop-targets", action="store_true")
+    ap.add_argument("--fixed-layouts", action="store_true")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    variants = a.variants.split(",")
+    if bad := [v for v in variants if v not in VARIANTS]:
+        raise SystemExit(f"--variants: {bad} not among {', '.join(VARIANTS)}")
+    if a.chunks < 1:
+        raise SystemExit(f"--chunks must be >= 1, got {a.chunks}")
+    if a.fixed_layouts:  # the pool is filled once and never refreshed
+        plain = AR.AutoReset.for_batch.__func__
+        AR.AutoReset.for_batch = classmethod(lambda cls, *x, **k: dataclasses.replace(plain(cls, *x, **k),
+                                                                                          period=10 ** 9))
+    p = T.PRESETS["cpu"].for_task(a.task)
+    noop = T.noop_options(True, False if a.no_noop_targets else None, None, False, 0.0, True)
+    cfg = dataclasses.replace(p.ddqn, critic_gate=True, **noop)
+    if a.n_step > 1:  # n-step windows need a buffer that is a multiple of the env count
+        cfg = dataclasses.replace(cfg, n_step=a.n_step, buffer_size=cfg.buffer_size // cfg.n_envs * cfg.n_envs)
+    hp, _ = T._hp_grid(p.sweep, 1)
+    if a.gamma is not None:
+        hp = dataclasses.replace(hp, gamma=hp.gamma * 0 + a.gamma)
+    out = {**runinfo.meta(), "command": " ".join(["python -m experiments.probe_concat", *(argv or sys.argv[1:])]),
+           "reduced": True, "task": a.task, "ddqn": dataclasses.asdict(cfg), "runs": {}}
+    for v in variants:
+        tr, init, chunk, _ = T._compiled(a.task, cfg, "learned", "learned", a.skills, None, "",
+                                         Probe(v, a.cpc_dir, a.scale))
+        st = init(jax.random.split(jax.random.PRNGKey(0), 1), hp)
+        rows, t0 = [], time.perf_counter()
+        for c in range(a.chunks):
+            st, m = chunk(st, hp)
+            m = jax.device_get(m)
+            rows.append({"chunk": c + 1, "train_success": float(m["successes"][0] / max(m["episodes"][0], 1)),
+                         "q": float(m["q"][0]), "loss": float(m["loss"][0])})
+            print(f"{v} chunk {c + 1}: train success {rows[-1]['train_success']:.2f}, mean Q {rows[-1]['q']:.3f}, "
+                  f"loss {rows[-1]['loss']:.4f} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        out["runs"][v] = rows
+    if a.json:
+        pathlib.Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        pathlib.Path(a.json).write_text(json.dumps(out, indent=1))
+    return out
+
+
+if __name__ == "__main__":
+    main()
