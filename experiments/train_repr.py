@@ -24,6 +24,7 @@ import numpy as np
 from experiments import runinfo
 from vfs_jax.repr import baselines as B
 from vfs_jax.repr.dataset import collect
+from vfs_jax.repr.encoders import VIEWS
 from vfs_jax.repr.fit import OfflineConfig, OfflineFit
 from vfs_jax.run import Run, run_chunks, write_json
 from vfs_jax.skills.starts import TASKS, StartSampler
@@ -106,21 +107,27 @@ def main(argv=None):
     ap.add_argument("--cpc-negatives", choices=B.CPC_NEGATIVES, default=None,
                     help="CPC's negatives: the batch's other next observations (batch, the default) or those and the "
                          "anchor's own observation (batch+present: a code must move with the skill's effect)")
+    ap.add_argument("--view", choices=VIEWS, default=None,
+                    help="what CPC's encoder reads: the padded grid (grid, the default) or the grid re-centred on "
+                         "the agent and turned to its heading (egocentric)")
     a = ap.parse_args(argv)
     if a.cpc_negatives and a.method != "cpc":
         raise SystemExit(f"--cpc-negatives applies to --method cpc, got --method {a.method}")
+    if a.view and a.method != "cpc":
+        raise SystemExit(f"--view applies to --method cpc, got --method {a.method}")
     p = PRESETS[a.preset or ("cpu" if jax.default_backend() == "cpu" else "full")]
     if a.dim is not None:
         if a.dim < 1:
             raise SystemExit(f"--dim must be >= 1, got {a.dim}")
         p = dataclasses.replace(p, dim=a.dim)
-    neg = "_present" if a.cpc_negatives == "batch+present" else ""  # the option's encoder and metrics apart
+    neg = ("_present" if a.cpc_negatives == "batch+present" else "") + ("_ego" if a.view == "egocentric" else "")
+    # (the options' encoders and metrics apart from the default's)
     out = pathlib.Path(a.out) if a.out else default_out(a.method + neg, p.name, p.dim)
     suffix = neg + ("" if p.dim == 13 else f"_{p.dim}")
     results = pathlib.Path(a.results) if a.results else (
         out / "results" if p.name == "smoke" else ROOT / "results" / "repr" / f"{a.method}{suffix}")
     command = " ".join(["python -m experiments.train_repr", *(argv if argv is not None else sys.argv[1:])])
-    obj = B.make(a.method, p.dim, negatives=a.cpc_negatives)
+    obj = B.make(a.method, p.dim, negatives=a.cpc_negatives, view=a.view)
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "preset": p.name, "reduced": p.name != "full",
             "command": command, "method": a.method, "dim": p.dim, **B.objective_options(obj)}
     print(f"train_repr {a.method} preset={p.name}{' (REDUCED)' if p.name != 'full' else ''} on {meta['backend']}",
@@ -136,7 +143,7 @@ def main(argv=None):
     run = Run(out / "fit", {"preset": p.name, "method": a.method, "dim": p.dim, "tasks": p.tasks,
                             "transitions": p.transitions, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
                             "seed": a.seed, **B.objective_options(obj)},
-              defaults={"negatives": "batch"} if a.method == "cpc" else None)  # CPC fits before the option
+              defaults={"negatives": "batch", "view": "grid"} if a.method == "cpc" else None)  # CPC fits before the option
     data_dev = jax.device_put(data)
     chunk = jax.jit(fit.chunk)
     rec = lambda m: {k: float(v) for k, v in m.items() if k not in ("nan_step", "updates")}

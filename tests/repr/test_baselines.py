@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import envs.maze as M
+from envs.maze import constants as C
 from vfs_jax.nets import N_TYPES
 from vfs_jax.repr import OracleCritics
 from vfs_jax.repr import baselines as B
@@ -59,12 +60,52 @@ def test_info_nce_with_the_present_as_a_negative():
 def test_cpc_negatives_are_checked_and_recorded():
     assert B.make("cpc").negatives == "batch"  # the tables' encoders; batch+present is the option
     assert B.make("cpc", negatives="batch+present").negatives == "batch+present"
-    assert B.objective_options(B.make("cpc", negatives="batch+present")) == {"negatives": "batch+present"}
+    assert B.objective_options(B.make("cpc", negatives="batch+present")) == {"negatives": "batch+present",
+                                                                           "view": "grid"}
     assert B.objective_options(B.make("ae")) == {}
     with pytest.raises(ValueError, match="CPC.negatives must be one of .*batch\\+present"):
         B.CPC(negatives="layout")
-    with pytest.raises(ValueError, match="negatives applies to CPC only"):
+    with pytest.raises(ValueError, match="negatives and view apply to CPC only"):
         B.make("ae", negatives="batch")
+
+
+def test_egocentric_view_centres_and_turns_to_the_agent(tmp_path):
+    from vfs_jax.repr.encoders import egocentric
+
+    size, half = 25, 12
+    views = []
+    for d in range(4):
+        img = np.full((size, size, 3), (C.EMPTY, 0, 0), np.uint8)
+        x, y = 10, 7
+        img[x, y] = (C.AGENT, 0, d)
+        dx, dy = C.DIR_TO_VEC[d]
+        img[x + dx, y + dy] = (C.KEY, 1, 0)  # the cell in front of the agent
+        img[0, 0] = (C.BALL, 2, 0)  # far from the agent: beyond the window's reach for some headings
+        out = np.asarray(egocentric(SkillObs(image=jnp.asarray(img)[None], carrying=jnp.zeros((1, 2), jnp.uint8))).image[0])
+        assert tuple(out[half, half]) == (C.AGENT, 0, d)
+        assert tuple(out[half + 1, half]) == (C.KEY, 1, 0)  # in front, whatever the heading
+        views.append(out)
+    # one layout, the agent moved by one cell: the window moves with it
+    img = np.full((size, size, 3), (C.EMPTY, 0, 0), np.uint8)
+    img[3, 3] = (C.AGENT, 0, 0)
+    out = np.asarray(egocentric(SkillObs(image=jnp.asarray(img), carrying=jnp.zeros(2, jnp.uint8))).image)
+    assert tuple(out[half, half]) == (C.AGENT, 0, 0)
+    assert (out[: half - 3, :, 0] == C.WALL).all()  # beyond the grid's left edge: walls
+    enc = Encoder(8, size, view="egocentric")
+    assert np.asarray(enc(enc.init(jax.random.PRNGKey(0)), SkillObs(image=jnp.asarray(img),
+                                                                     carrying=jnp.zeros(2, jnp.uint8)))).shape == (8,)
+    with pytest.raises(ValueError, match="Encoder.view must be one of"):
+        Encoder(8, size, view="top")
+    obj = B.make("cpc", view="egocentric")
+    assert obj.embed.view == "egocentric"
+    params = obj.init(jax.random.PRNGKey(1))["encoder"]
+    B.save_encoder(tmp_path, "cpc", obj.embed, params, options=B.objective_options(obj))
+    name, embed, loaded = B.load_encoder(tmp_path)  # the view comes back from encoder.json
+    assert name == "cpc" and embed == obj.embed and embed.view == "egocentric"
+    o = SkillObs(image=jnp.asarray(img), carrying=jnp.zeros(2, jnp.uint8))
+    chex.assert_trees_all_close(embed(loaded, o), obj.embed(params, o), atol=1e-6)
+    with pytest.raises(ValueError, match="apply to CPC only"):
+        B.make("ae", view="egocentric")
 
 
 def test_reconstruction_loss_is_zero_when_exact_and_log_k_when_uniform():

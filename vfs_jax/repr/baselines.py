@@ -118,12 +118,13 @@ class CPC(_Objective):
     batch's other next observations ("batch", the default), or those and o_t itself ("batch+present")."""
 
     negatives: str = "batch"
+    view: str = "grid"  # `Encoder.view` of its encoder: the padded grid, or "egocentric" (centred on the agent)
     name = "cpc"
 
     def __post_init__(self):
-        super().__post_init__()
         if self.negatives not in CPC_NEGATIVES:
             raise ValueError(f"CPC.negatives must be one of {CPC_NEGATIVES}, got {self.negatives!r}")
+        object.__setattr__(self, "embed", Encoder(self.dim, self.size, self.features, view=self.view))
 
     def init(self, key):
         return {"encoder": self.embed.init(key), "w": jnp.eye(self.dim, dtype=jnp.float32)}
@@ -135,15 +136,16 @@ class CPC(_Objective):
         return loss, {"accuracy": acc}
 
 
-def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES, negatives: str | None = None):
-    """The objective of a baseline by name; a ValueError names the allowed ones. `negatives`: CPC's
-    (`CPC_NEGATIVES`; default "batch")."""
+def make(method: str, dim: int = 13, size: int = SIZE, features: int = FEATURES, negatives: str | None = None,
+         view: str | None = None):
+    """The objective of a baseline by name; a ValueError names the allowed ones. `negatives`, `view`: CPC's
+    (`CPC_NEGATIVES`, default "batch"; `encoders.VIEWS`, default "grid")."""
     if method not in METHODS:
         raise ValueError(f"representation method must be one of {METHODS}, got {method!r}")
     if method == "cpc":
-        return CPC(dim, size, features, negatives or "batch")
-    if negatives is not None:
-        raise ValueError(f"negatives applies to CPC only, got method {method!r}")
+        return CPC(dim, size, features, negatives or "batch", view or "grid")
+    if negatives is not None or view is not None:
+        raise ValueError(f"negatives and view apply to CPC only, got method {method!r}")
     return AE(dim, size, features)
 
 
@@ -170,7 +172,7 @@ def standardized(params, mean, std, floor: float = 1e-6):
 def objective_options(obj) -> dict:
     """What an objective was trained with beyond its method and size ({"negatives": ...} for CPC, {} for AE):
     kept in its run config, metrics and encoder.json."""
-    return {"negatives": obj.negatives} if isinstance(obj, CPC) else {}
+    return {"negatives": obj.negatives, "view": obj.view} if isinstance(obj, CPC) else {}
 
 
 def save_encoder(out, method: str, embed: Encoder, params, stats=None, options=None) -> pathlib.Path:
@@ -206,7 +208,7 @@ def load_encoder(out, standardize: bool = False) -> tuple[str, Encoder, dict]:
         raise ValueError(f"{out / INFO} holds no code stats (written before session 38): re-run "
                          f"`python -m experiments.train_repr --method {info['method']} --out {out}` (it resumes the "
                          "fit and writes them), or read the raw codes (standardize=False)")
-    embed = Encoder(info["dim"], info["size"], info["features"], info["hidden"])
+    embed = Encoder(info["dim"], info["size"], info["features"], info["hidden"], info.get("view", "grid"))
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, embed.init(jax.random.PRNGKey(0)))
     with ocp.StandardCheckpointer() as ck:
         params = ck.restore((out / "encoder").resolve(), abstract)

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from envs.maze import constants as C
 from vfs_jax.nets import N_TYPES, Conv3x3, pad_grid
-from vfs_jax.repr.base import zero_loss
+from vfs_jax.repr.base import over_leading, zero_loss
 from vfs_jax.vfs import SkillObs
 
 SIZE = 25
@@ -30,6 +30,28 @@ N_STATES = 4  # the state channel: a door's open / closed / locked, or the agent
 def padded(obs: SkillObs, size: int = SIZE) -> SkillObs:
     """The observation with its grid padded to size x size with walls (any leading dims)."""
     return SkillObs(image=pad_grid(obs.image, size), carrying=obs.carrying)
+
+
+VIEWS = ("grid", "egocentric")  # `Encoder.view`: the padded grid as it is, or re-centred on the agent
+
+
+def egocentric(obs: SkillObs) -> SkillObs:
+    """The padded observation (S x S) re-centred on the agent and turned so that it faces +x: a window of S x S
+    cells (walls beyond the grid) with the agent at (S // 2, S // 2) and the cell in front at (S // 2 + 1, S // 2).
+    A code of it sees where the agent is relative to the layout, not the layout's place on the grid."""
+    def one(img):
+        s, half = img.shape[0], img.shape[0] // 2
+        flat = jnp.argmax((img[..., 0] == C.AGENT).reshape(-1))
+        x, y = flat // s, flat % s
+        d = img[x, y, 2].astype(jnp.int32)
+        wall = jnp.array([C.WALL, C.GREY, 0], img.dtype)
+        big = jax.lax.dynamic_update_slice(jnp.broadcast_to(wall, (s + 2 * half, s + 2 * half, 3)), img,
+                                           (half, half, 0))
+        win = jax.lax.dynamic_slice(big, (x, y, 0), (s, s, 3))
+        return jax.lax.switch((4 - d) % 4, [lambda w, k=k: jnp.rot90(w, k, axes=(0, 1)) for k in range(4)], win)
+
+    image = over_leading(one, obs.image, 3, lambda x: x)
+    return SkillObs(image=image, carrying=obs.carrying)
 
 
 def _down(n: int) -> int:
@@ -101,11 +123,14 @@ class Encoder:
     size: int = SIZE
     features: int = FEATURES
     hidden: int = 256
+    view: str = "grid"  # `VIEWS`: what the convolutions read of the padded observation
     net: GridEncoder = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.dim < 1 or self.size < 1:
             raise ValueError(f"Encoder needs dim >= 1 and size >= 1, got dim={self.dim}, size={self.size}")
+        if self.view not in VIEWS:
+            raise ValueError(f"Encoder.view must be one of {VIEWS}, got {self.view!r}")
         object.__setattr__(self, "net", GridEncoder(self.dim, self.features, self.hidden))
 
     def init(self, key: jax.Array):
@@ -114,6 +139,8 @@ class Encoder:
 
     def __call__(self, params, obs: SkillObs) -> jax.Array:
         o = padded(obs, self.size)
+        if self.view == "egocentric":
+            o = egocentric(o)
         return self.net.apply(params, o.image, o.carrying)
 
     aux_loss = staticmethod(zero_loss)
