@@ -73,7 +73,6 @@ def test_egocentric_view_centres_and_turns_to_the_agent(tmp_path):
     from vfs_jax.repr.encoders import egocentric
 
     size, half = 25, 12
-    views = []
     for d in range(4):
         img = np.full((size, size, 3), (C.EMPTY, 0, 0), np.uint8)
         x, y = 10, 7
@@ -81,10 +80,10 @@ def test_egocentric_view_centres_and_turns_to_the_agent(tmp_path):
         dx, dy = C.DIR_TO_VEC[d]
         img[x + dx, y + dy] = (C.KEY, 1, 0)  # the cell in front of the agent
         img[0, 0] = (C.BALL, 2, 0)  # far from the agent: beyond the window's reach for some headings
-        out = np.asarray(egocentric(SkillObs(image=jnp.asarray(img)[None], carrying=jnp.zeros((1, 2), jnp.uint8))).image[0])
+        one = SkillObs(image=jnp.asarray(img)[None], carrying=jnp.zeros((1, 2), jnp.uint8))
+        out = np.asarray(egocentric(one).image[0])
         assert tuple(out[half, half]) == (C.AGENT, 0, d)
         assert tuple(out[half + 1, half]) == (C.KEY, 1, 0)  # in front, whatever the heading
-        views.append(out)
     # one layout, the agent moved by one cell: the window moves with it
     img = np.full((size, size, 3), (C.EMPTY, 0, 0), np.uint8)
     img[3, 3] = (C.AGENT, 0, 0)
