@@ -57,7 +57,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=$PWD:/tmp/site:$PWD/.whl/peer_stubs PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee "$log"
 quiet() { grep --line-buffered -v -i "warp\|constant fold\|slow operation\|^\*\*\*\|^$"; }
-step() { local limit=$1; shift; timeout "$limit" python3 -m "$@" 2>&1 | quiet | tee -a "$log"; }
+step() { local limit=$1; shift; timeout "$limit" python3 -m "$@" 2>&1 | quiet | tee -a "$log"; return "${PIPESTATUS[0]}"; }  # python's status (124: cut off)
 case $part in
   manip)
     step "${BENCH_S:-380}" experiments.bench_manip --batches 1024,8192 --skill-batches 1024,8192 \
