@@ -28,22 +28,30 @@ from envs.maze import constants as C
 from experiments import maze_reprs as R
 from experiments import runinfo
 from experiments import train_maze as T
+from vfs_jax.repr.base import zero_loss
 from vfs_jax.repr.encoders import SIZE, Concat, padded
 
 VARIANTS = ("vfs", "zero", "same", "layout", "cpc")
 
 
-@dataclasses.dataclass(frozen=True)
-class Derived:
-    """X(s) with no params of its own, from Z(s) (`zero`, `same`) or the observation's walls (`layout`)."""
+class _FrozenX:
+    """What the DDQN asks of an X beside its call: a width (that of `inner`) and no auxiliary loss."""
 
-    z: object
-    z_params: object
-    kind: str
+    aux_loss = staticmethod(zero_loss)
 
     @property
     def dim(self) -> int:
-        return self.z.dim
+        return self.inner.dim
+
+
+@dataclasses.dataclass(frozen=True)
+class Derived(_FrozenX):
+    """X(s) with no params of its own, from Z(s) (`zero`, `same`; `inner` is Z's embedding, `z_params` its
+    params) or the observation's walls (`layout`)."""
+
+    inner: object
+    z_params: object
+    kind: str
 
     def init(self, key):
         return ()
@@ -53,32 +61,22 @@ class Derived:
             walls = (padded(obs, SIZE).image[..., 0] == C.WALL).astype(jnp.float32)
             proj = jax.random.normal(jax.random.PRNGKey(7), (SIZE * SIZE, self.dim)) / 5.0
             return walls.reshape(walls.shape[:-2] + (SIZE * SIZE,)) @ proj
-        z = self.z(self.z_params, obs).astype(jnp.float32)
+        z = self.inner(self.z_params, obs).astype(jnp.float32)
         return jnp.zeros_like(z) if self.kind == "zero" else z
-
-    def aux_loss(self, *_):
-        return jnp.float32(0.0)
 
 
 @dataclasses.dataclass(frozen=True)
-class Scaled:
-    """A frozen encoder's codes times `s`."""
+class Scaled(_FrozenX):
+    """A frozen encoder's codes (`inner`) times `s`."""
 
-    x: object
+    inner: object
     s: float
 
-    @property
-    def dim(self) -> int:
-        return self.x.dim
-
     def init(self, key):
-        return self.x.init(key)
+        return self.inner.init(key)
 
     def __call__(self, params, obs):
-        return self.x(params, obs) * self.s
-
-    def aux_loss(self, *_):
-        return jnp.float32(0.0)
+        return self.inner(params, obs) * self.s
 
 
 @dataclasses.dataclass(frozen=True)

@@ -143,7 +143,7 @@ def main(argv=None):
     run = Run(out / "fit", {"preset": p.name, "method": a.method, "dim": p.dim, "tasks": p.tasks,
                             "transitions": p.transitions, "fit": dataclasses.asdict(p.fit), "chunks": p.chunks,
                             "seed": a.seed, **B.objective_options(obj)},
-              defaults={"negatives": "batch", "view": "grid"} if a.method == "cpc" else None)  # fits before the options
+              defaults=B.objective_options(B.make(a.method)))  # fits before the options had the defaults
     data_dev = jax.device_put(data)
     chunk = jax.jit(fit.chunk)
     rec = lambda m: {k: float(v) for k, v in m.items() if k not in ("nan_step", "updates")}

@@ -9,7 +9,8 @@ of observation transitions {"obs", "next"} (`vfs_jax.repr.dataset`), and `embed`
   `negatives="batch+present"` also the anchor's own observation. The batch's others come from other layouts,
   which a code that only names the layout tells apart (the default's codes: consecutive states 0.06 of a random
   pair's distance apart); the present differs from the positive only by the skill's effect (0.13 apart, session
-  39, which did not make the DDQN over VFS + CPC learn: docs/BENCHMARKS.md).
+  39, which did not make the DDQN over VFS + CPC learn: docs/BENCHMARKS.md). `view="egocentric"` has its
+  encoder read the grid re-centred on the agent (`encoders.egocentric`).
 Trained offline by `vfs_jax.repr.fit`; `save_encoder` / `load_encoder` put the encoder on disk for the
 DDQN (`experiments.train_maze --repr`), with its codes' per-dimension mean and std on the training data
 (`code_stats`), so the DDQN can read them standardized (`load_encoder(standardize=True)`): a CPC code's
@@ -170,7 +171,7 @@ def standardized(params, mean, std, floor: float = 1e-6):
 
 
 def objective_options(obj) -> dict:
-    """What an objective was trained with beyond its method and size ({"negatives": ...} for CPC, {} for AE):
+    """What an objective was trained with beyond its method and size (CPC's negatives and view, {} for AE):
     kept in its run config, metrics and encoder.json."""
     return {"negatives": obj.negatives, "view": obj.view} if isinstance(obj, CPC) else {}
 
