@@ -44,11 +44,15 @@
 #   ARGS passed to train_maze, e.g. 'curl:--repr curl'), ${JOBS_REPR:-6} jobs each, until WALL_S (default 570) s from
 #   the start; checkpoints in runs/gpu_s39 on the machine (a second call on a warm machine resumes and skips what
 #   finished)
+# PART s40 (issue 17): the `cpu`-preset runs of RUNS ('NAME:ARGS;...', as s39) all at once, each a train_maze
+#   process with ${JOBS_REPR:-2} jobs unless its ARGS name --jobs (different representations share the GPU, as one representation's tasks do
+#   with --jobs), each cut off WALL_S (default 570) s from the start; no VFS step; checkpoints in runs/gpu_s40 (a
+#   second call on a warm machine resumes and skips what finished)
 # Files go under $OUT (default ./gpu_out), packed at the end into $OUT/results.tgz beside the log. Each step has its
 # own time limit, so a call returns what finished.
 set -u
 part=${1:?usage: gpu.sh manip|maze}
-case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32|s33|s39) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32, s33, s39" >&2; exit 2 ;; esac
+case $part in manip|maze|learn|skills|headline|baselines|mazefull|mazeall|s31|s32|s33|s39|s40) ;; *) echo "unknown PART '$part'; allowed: manip, maze, learn, skills, headline, baselines, mazefull, mazeall, s31, s32, s33, s39, s40" >&2; exit 2 ;; esac
 t_start=$(date +%s)
 out=${OUT:-gpu_out}
 log="$out/gpu_$part.log"
@@ -174,6 +178,24 @@ case $part in
         && ! grep -q '"rc": [^0]' "$out/maze_cpu/$name/jobs.json" 2>/dev/null && touch "runs/gpu_s39/done_$name"
       mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s39/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
     done ;;
+  s40)
+    sk=${SKILLS:-runs/skills/cpu}
+    export XLA_PYTHON_CLIENT_PREALLOCATE=false  # several processes share the GPU (a --jobs 1 run is not a child)
+    mkdir -p runs/gpu_s40 "$out/maze_cpu"
+    IFS=';' read -r -a runs <<< "${RUNS:-}"
+    for spec in "${runs[@]}"; do
+      name=${spec%%:*}; args=${spec#*:}
+      [ -e "runs/gpu_s40/done_$name" ] && continue
+      (  # shellcheck disable=SC2086
+        timeout $(( t_start + ${WALL_S:-570} - $(date +%s) )) python3 -m experiments.train_maze --preset cpu \
+          --skills "$sk" --jobs "${JOBS_REPR:-2}" $args --out "runs/gpu_s40/$name" --results "$out/maze_cpu/$name" \
+          > "$out/maze_cpu/$name.log" 2>&1
+        rc=$?; echo "s40: $name exit $rc at $(( $(date +%s) - t_start )) s" | tee -a "$log"
+        [ $rc -eq 0 ] && [ -e "$out/maze_cpu/$name/table1.json" ] && touch "runs/gpu_s40/done_$name"
+        mkdir -p "$out/maze_cpu/$name/logs" && cp runs/gpu_s40/"$name"/*/jobs/*.log "$out/maze_cpu/$name/logs/" 2>/dev/null
+      ) &
+    done
+    wait ;;
   baselines)
     step "${REPR_S:-200}" experiments.train_repr --method cpc --preset full --out /tmp/repr_cpc --results "$out/repr_cpc_full"
     step "${RAW_S:-330}" experiments.train_maze --preset full --repr raw --policies oracle --tasks MultiRoom-N4-S5 --out /tmp/maze_raw \

@@ -3,7 +3,7 @@ for a few chunks, reading [Z(s), X(s)] for several X, and printing each chunk's 
 
     python -m experiments.probe_concat [--task MultiRoom-N4-S5] [--variants vfs,zero,same,layout,cpc]
         [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--n-step N] [--no-noop-targets]
-        [--fixed-layouts] [--json PATH]
+        [--fixed-layouts] [--layer-norm] [--json PATH]
 
 X: `zero` (13 zeros: the Concat path with no information), `same` (Z(s) again), `layout` (a fixed random
 projection of the wall map: names the layout, says nothing of the state), `cpc` (the offline CPC encoder of
@@ -109,6 +109,7 @@ def main(argv=None):
     ap.add_argument("--n-step", type=int, default=1)
     ap.add_argument("--no-noop-targets", action="store_true")
     ap.add_argument("--fixed-layouts", action="store_true")
+    ap.add_argument("--layer-norm", action="store_true", help="LayerNorm in Q's hidden layers (DDQNConfig.layer_norm)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     variants = a.variants.split(",")
@@ -122,7 +123,7 @@ def main(argv=None):
                                                                                           period=10 ** 9))
     p = T.PRESETS["cpu"].for_task(a.task)
     noop = T.noop_options(True, False if a.no_noop_targets else None, None, False, 0.0, True)
-    cfg = dataclasses.replace(p.ddqn, critic_gate=True, **noop)
+    cfg = dataclasses.replace(p.ddqn, critic_gate=True, layer_norm=a.layer_norm, **noop)
     if a.n_step > 1:  # n-step windows need a buffer that is a multiple of the env count
         cfg = dataclasses.replace(cfg, n_step=a.n_step, buffer_size=cfg.buffer_size // cfg.n_envs * cfg.n_envs)
     hp, _ = T._hp_grid(p.sweep, 1)

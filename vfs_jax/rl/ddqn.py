@@ -55,6 +55,8 @@ class DDQNConfig:
     updates_per_iter: int = 1
     discount: str = "per_decision"
     hidden: tuple[int, ...] = (256, 256, 256)  # + the output layer: four fully connected layers
+    layer_norm: bool = False  # ablation: LayerNorm before each hidden ReLU of Q (bounds what Q extrapolates to
+    # inputs the replay has not shown; Ball et al. 2023, Gallici et al. 2024); off: the paper's plain MLP
     loss: str = "mse"  # the paper's squared TD error
     rms_decay: float = 0.95
     rms_eps: float = 0.01
@@ -138,12 +140,14 @@ class QNetwork(nn.Module):
 
     hidden: tuple[int, ...]
     n_actions: int
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, z):
         x = z
         for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
+            x = nn.Dense(h)(x)
+            x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
         return nn.Dense(self.n_actions)(x)
 
 
@@ -209,7 +213,7 @@ class Trainer:
         if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
-        object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library)))
+        object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library), self.cfg.layer_norm))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
         # a few layouts regenerated every step (period 1) rather than more every few steps: under the caller's
         # vmap over runs a refresh's `lax.cond` runs either way, and its embedding (`_pool_x`) costs per layout
