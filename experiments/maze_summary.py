@@ -46,7 +46,7 @@ def _label(meta) -> tuple[str, str]:
         skills = baseline_skills(meta)
     ungated = ", without the critic gate" if p == "learned" and not gate else ""
     mask = (rep.codes_label + ungated + (", ablation: action mask" if meta.get("action_mask") else "")
-            + noop_label(meta))
+            + (", ablation: LayerNorm in Q" if meta.get("layer_norm") else "") + noop_label(meta))
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

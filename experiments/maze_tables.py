@@ -99,6 +99,8 @@ def row_note(meta) -> str:
     if meta.get("action_mask"):
         note += (" Ablation: the policy acts and bootstraps only over skills whose critic value is above its "
                  "not-runnable threshold (`--action-mask`; the paper's Q-net sees no mask).")
+    if meta.get("layer_norm"):
+        note += " Ablation: the Q-network has LayerNorm before each hidden ReLU (`--layer-norm`; the paper's has none)."
     if meta.get("critic_gate") and not meta.get("noop_targets"):
         note += (" Without the no-op targets (`--no-noop-targets`; the learner before session 35): a gated skill's Q "
                  "is trained only where the replay holds its no-op.")
@@ -343,7 +345,7 @@ def noop_label(meta) -> str:
 
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
 MERGE_KEYS = ("preset", "repr", "repr_dim", "repr_standardize", "critics", "policies", "critic_gate", "action_mask",
-              *NOOP_VARIANTS, "skills", "skills_fingerprint", "seeds")
+              "layer_norm", *NOOP_VARIANTS, "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -363,7 +365,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
     default = {"repr": "vfs", "repr_dim": 13, "repr_standardize": False, "critic_gate": False, "action_mask": False,
-               **NOOP_VARIANTS,
+               "layer_norm": False, **NOOP_VARIANTS,
                "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)

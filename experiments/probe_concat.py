@@ -3,14 +3,15 @@ for a few chunks, reading [Z(s), X(s)] for several X, and printing each chunk's 
 
     python -m experiments.probe_concat [--task MultiRoom-N4-S5] [--variants vfs,zero,same,layout,cpc]
         [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--n-step N] [--no-noop-targets]
-        [--fixed-layouts] [--layer-norm] [--json PATH]
+        [--fixed-layouts] [--layer-norm] [--q-heads H] [--json PATH]
 
 X: `zero` (13 zeros: the Concat path with no information), `same` (Z(s) again), `layout` (a fixed random
 projection of the wall map: names the layout, says nothing of the state), `cpc` (the offline CPC encoder of
-`--cpc-dir`, times `--scale`), `vfs` (Z(s) alone). The skills are the learned ones of `--skills` with their critic
-gate and the preset's no-op targets, as in `make train-maze`. `--fixed-layouts` keeps the env pool's layouts
-for the whole run (never refreshed), to tell generalisation over layouts from learning at all. REDUCED: one seed,
-a few chunks; training success is over the episodes each chunk ends (epsilon-greedy).
+`--cpc-dir`; it and `layout` times `--scale`), `vfs` (Z(s) alone). The skills are the learned ones of `--skills`
+with their critic gate and the preset's no-op targets, as in `make train-maze`. `--fixed-layouts` keeps the env
+pool's layouts for the whole run (never refreshed), to tell generalisation over layouts from learning at all.
+`--layer-norm` and `--q-heads` set the Q-network ablations of `DDQNConfig`. REDUCED: one seed, a few chunks;
+training success is over the episodes each chunk ends (epsilon-greedy).
 """
 
 import argparse
@@ -94,7 +95,8 @@ class Probe:
         if self.kind == "cpc":
             _, x, x_params = R.load_encoder(self.cpc_dir)
             return Concat(z, Scaled(x, self.scale) if self.scale != 1.0 else x), (z_params, x_params)
-        return Concat(z, Derived(z, z_params, self.kind)), (z_params, ())
+        x = Derived(z, z_params, self.kind)
+        return Concat(z, Scaled(x, self.scale) if self.scale != 1.0 and self.kind == "layout" else x), (z_params, ())
 
 
 def main(argv=None):
@@ -110,6 +112,7 @@ def main(argv=None):
     ap.add_argument("--no-noop-targets", action="store_true")
     ap.add_argument("--fixed-layouts", action="store_true")
     ap.add_argument("--layer-norm", action="store_true", help="LayerNorm in Q's hidden layers (DDQNConfig.layer_norm)")
+    ap.add_argument("--q-heads", type=int, default=1, help="clipped double Q over this many heads (DDQNConfig.q_heads)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     variants = a.variants.split(",")
@@ -123,7 +126,7 @@ def main(argv=None):
                                                                                           period=10 ** 9))
     p = T.PRESETS["cpu"].for_task(a.task)
     noop = T.noop_options(True, False if a.no_noop_targets else None, None, False, 0.0, True)
-    cfg = dataclasses.replace(p.ddqn, critic_gate=True, layer_norm=a.layer_norm, **noop)
+    cfg = dataclasses.replace(p.ddqn, critic_gate=True, layer_norm=a.layer_norm, q_heads=a.q_heads, **noop)
     if a.n_step > 1:  # n-step windows need a buffer that is a multiple of the env count
         cfg = dataclasses.replace(cfg, n_step=a.n_step, buffer_size=cfg.buffer_size // cfg.n_envs * cfg.n_envs)
     hp, _ = T._hp_grid(p.sweep, 1)

@@ -540,6 +540,8 @@ def main(argv=None):
                     help="with the no-op targets: the same exact targets also at a copy of each sampled state whose "
                          "skill values are each, with probability P, redrawn below their gate "
                          "(DDQNConfig.noop_augment); default 0.3 with the targets, another P is labelled apart")
+    ap.add_argument("--layer-norm", action="store_true",
+                    help="ablation: LayerNorm before each hidden ReLU of the Q-network (DDQNConfig.layer_norm)")
     ap.add_argument("--noop-augment-up", type=float, default=0.0, metavar="Q",
                     help="with --noop-augment: each value of the copy not redrawn below its gate is, with "
                          "probability Q, redrawn uniformly in [gate, 1] (DDQNConfig.noop_augment_up)")
@@ -611,6 +613,8 @@ def main(argv=None):
         if not rep.input_has_z:
             raise SystemExit(f"--repr {a.repr}: --action-mask reads Z(s), which this representation does not keep")
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
+    if a.layer_norm:
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, layer_norm=True))
     try:
         noop = noop_options(a.critic_gate, a.noop_targets, a.noop_augment, a.noop_achieved, a.noop_augment_up,
                             rep.input_has_z)
@@ -621,6 +625,7 @@ def main(argv=None):
         raise SystemExit(f"--repr {a.repr}: the DDQN does not read Z(s), so --critics learned is read by the critic "
                          "gate only; drop --no-critic-gate, or pass --critics oracle (the skills' own initiation)")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
+                               "ln" if a.layer_norm else "",
                                *noop_tags(a.critic_gate, noop, rep.input_has_z)) if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
@@ -657,7 +662,7 @@ def main(argv=None):
     command = " ".join(["python -m experiments.train_maze", *args])
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
-            "critic_gate": a.critic_gate, "action_mask": a.action_mask,
+            "critic_gate": a.critic_gate, "action_mask": a.action_mask, "layer_norm": a.layer_norm,
             **{k: getattr(preset.ddqn, k) for k in NOOP_VARIANTS},
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,

@@ -44,3 +44,13 @@ def test_probe_refuses_unknown_variants_and_chunks():
         P.main(["--variants", "vfs,pca"])
     with pytest.raises(SystemExit, match="--chunks must be >= 1"):
         P.main(["--chunks", "0"])
+
+
+def test_scale_applies_to_the_layout_fingerprint_too():
+    z = OracleCritics(LIB)
+    a = _obs("MultiRoom-N4-S5", 0)
+    plain, _ = P.Probe("layout").build(z, ())
+    small, _ = P.Probe("layout", scale=0.02).build(z, ())
+    np.testing.assert_allclose(np.asarray(small(((), ()), a))[13:], 0.02 * np.asarray(plain(((), ()), a))[13:],
+                               rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(small(((), ()), a))[:13], np.asarray(z((), a)))  # Z left as it is

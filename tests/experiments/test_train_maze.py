@@ -282,6 +282,9 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
                                                "ablation: action mask)")
     with pytest.raises(SystemExit, match="--action-mask reads Z"):
         T.main(["--preset", "smoke", "--repr", "raw", "--action-mask"])
+    ln = {**meta, "action_mask": False, "layer_norm": True}  # the LayerNorm ablation: its own label, note and kind
+    assert maze_summary._label(ln)[0] == "VFS (learned critics, learned policies, ablation: LayerNorm in Q)"
+    assert "LayerNorm before each hidden ReLU" in row_note(ln) and "LayerNorm" not in row_note(meta)
 
 
 def test_standardize_codes_is_refused_without_an_offline_encoder_or_its_stats(tmp_path):

@@ -31,6 +31,30 @@ def test_double_dqn_target_hand_example():
     np.testing.assert_allclose(y, [0.9 * 20.0])  # masked: action 2 is the online argmax
 
 
+def test_clipped_double_q_loss_by_hand():
+    """`q_heads` = 2: the target is the min over the target net's heads at the argmax of the online heads' mean,
+    and each head regresses on it (TD part alone: no gate, no no-op targets)."""
+    tr = _chain_trainer(q_heads=2)
+    hp = hparams(gamma=0.9)
+    online = tr.init(jax.random.PRNGKey(0), hp).params
+    target = tr.init(jax.random.PRNGKey(1), hp).params
+    eye = jnp.eye(5, dtype=jnp.float32)
+    batch = {"z": eye[:3], "a": jnp.array([0, 1, 1]), "r": jnp.array([0.0, 1.0, 0.0]), "z2": eye[1:4],
+             "term": jnp.array([False, True, False]), "trunc": jnp.zeros(3, bool), "k": jnp.ones(3, jnp.int32)}
+    qo, qt = (np.asarray(tr.qnet.apply(p, eye, True)) for p in (online, target))  # [5, heads, actions]
+    assert qo.shape == (5, 2, 2) and not np.allclose(qo[:, 0], qo[:, 1])  # two different heads
+    np.testing.assert_allclose(tr.q_values(online, eye), qo.mean(1), rtol=1e-6)
+    want = 0.0
+    for i in range(3):
+        s, a, s2 = i, int(batch["a"][i]), i + 1
+        a_star = qo[s2].mean(0).argmax()
+        y = float(batch["r"][i]) + (0.0 if bool(batch["term"][i]) else 0.9 * qt[s2, :, a_star].min())
+        want += sum(0.5 * (qo[s, h, a] - y) ** 2 for h in range(2)) / 6
+    loss, q_sa = tr.loss(online, target, batch, jnp.float32(0.9))
+    np.testing.assert_allclose(loss, want, rtol=1e-5)
+    np.testing.assert_allclose(q_sa, np.mean([qo[i, :, int(batch["a"][i])].mean() for i in range(3)]), rtol=1e-5)
+
+
 def test_n_step_target_hand_example():
     """Windows of three transitions, discount 0.5 each: the rewards sum to the window's end, or to the first
     episode end, and the bootstrap starts from there."""
@@ -58,17 +82,20 @@ class OneHot:
         return jnp.zeros(obs.carrying.shape[:-1] + (self.dim,)).at[..., 0].set(1.0)
 
 
-def _chain_trainer(discount="per_decision"):
-    cfg = dataclasses.replace(TINY, batch_size=64, discount=discount, loss="mse")
+def _chain_trainer(discount="per_decision", layer_norm=False, q_heads=1):
+    cfg = dataclasses.replace(TINY, batch_size=64, discount=discount, loss="mse", layer_norm=layer_norm,
+                              q_heads=q_heads)
     two = (Skill("GoTo(door)", "goto", 4), Skill("GoTo(key)", "goto", 5))  # two actions: left, right
     return Trainer(cfg, M.make("MultiRoom-N2-S4"), OneHot(), OraclePolicy(two), two)
 
 
-def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
+@pytest.mark.parametrize("layer_norm,q_heads", [(False, 1), (True, 1), (False, 2)])
+def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps(layer_norm, q_heads):
     """A 5-state chain: action 1 moves right, action 0 left; reaching state 4 terminates with reward 1.
     Every transition is in the replay; the greedy policy must go right everywhere. Transitions that end
-    by truncation (not termination) must still bootstrap."""
-    tr = _chain_trainer()
+    by truncation (not termination) must still bootstrap. The LayerNorm ablation (`DDQNConfig.layer_norm`) adds
+    a scale and bias per hidden layer, clipped double Q (`q_heads`) a network per head; both learn the same values."""
+    tr = _chain_trainer(layer_norm=layer_norm, q_heads=q_heads)
     rows = []
     for s in range(4):
         for a in (0, 1):
@@ -81,6 +108,10 @@ def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps():
              "k": jnp.ones(len(rows), jnp.int32)}
     hp = hparams(lr=3e-3, gamma=0.9, target_period=20)
     ts = tr.init(jax.random.PRNGKey(0), hp)
+    names = set(ts.params["params"]) if q_heads == 1 else set(ts.params["params"]["VmapQNetwork_0"])
+    if q_heads > 1:  # each head its own params, stacked on a leading axis
+        assert {x.shape[0] for x in jax.tree.leaves(ts.params)} == {q_heads}
+    assert names == {f"Dense_{i}" for i in range(4)} | ({f"LayerNorm_{i}" for i in range(3)} if layer_norm else set())
     one = replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch)
     ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], one))  # the single env group
     step = jax.jit(lambda ts, k: tr._update(ts, hp, k)[0])
@@ -155,7 +186,8 @@ def test_the_kept_embedding_equals_embedding_the_states_again(maze_trainer):
 
 
 @pytest.mark.parametrize("field,value", [("n_envs", 0), ("batch_size", -1), ("discount", "sometimes"),
-                                         ("loss", "l1"), ("hidden", ()), ("eps_end", 2.0), ("n_step", 0)])
+                                         ("loss", "l1"), ("hidden", ()), ("eps_end", 2.0), ("n_step", 0),
+                                         ("q_heads", 0)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"DDQNConfig.{field}|DDQNConfig needs 0 <= {field}"):
         DDQNConfig(**{field: value})

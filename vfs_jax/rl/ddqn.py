@@ -55,6 +55,8 @@ class DDQNConfig:
     updates_per_iter: int = 1
     discount: str = "per_decision"
     hidden: tuple[int, ...] = (256, 256, 256)  # + the output layer: four fully connected layers
+    q_heads: int = 1  # ablation, > 1: that many Q-networks, each regressed on one target, valued by their min at
+    # the argmax of their mean (clipped double Q, Fujimoto et al. 2018: against overestimation); they act by the mean
     layer_norm: bool = False  # ablation: LayerNorm before each hidden ReLU of Q (bounds what Q extrapolates to
     # inputs the replay has not shown; Ball et al. 2023, Gallici et al. 2024); off: the paper's plain MLP
     loss: str = "mse"  # the paper's squared TD error
@@ -85,7 +87,7 @@ class DDQNConfig:
 
     def __post_init__(self):
         checks.positive_ints(self, "n_envs", "iters_per_chunk", "buffer_size", "batch_size", "updates_per_iter",
-                             "n_step", "env_shards")
+                             "n_step", "env_shards", "q_heads")
         for name in ("n_envs", "batch_size", "buffer_size"):
             if getattr(self, name) % self.env_shards:
                 raise ValueError(f"DDQNConfig.{name} must be a multiple of env_shards ({self.env_shards}), "
@@ -141,14 +143,22 @@ class QNetwork(nn.Module):
     hidden: tuple[int, ...]
     n_actions: int
     layer_norm: bool = False
+    heads: int = 1  # > 1: `heads` such networks with their own params (`DDQNConfig.q_heads`)
 
     @nn.compact
-    def __call__(self, z):
+    def __call__(self, z, all_heads: bool = False):
+        """Q [..., n_actions]; with `heads` > 1 the mean over the heads, or with `all_heads` each [..., heads, n]."""
+        if self.heads > 1:
+            many = nn.vmap(QNetwork, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                           out_axes=-2, axis_size=self.heads)(self.hidden, self.n_actions, self.layer_norm)
+            q = many(z)
+            return q if all_heads else q.mean(-2)
         x = z
         for h in self.hidden:
             x = nn.Dense(h)(x)
             x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
-        return nn.Dense(self.n_actions)(x)
+        q = nn.Dense(self.n_actions)(x)
+        return q[..., None, :] if all_heads else q
 
 
 @struct.dataclass
@@ -213,7 +223,8 @@ class Trainer:
         if self.cfg.critic_gate and (self.gate_lo is None or len(self.gate_lo) != len(self.library)):
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
-        object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library), self.cfg.layer_norm))
+        object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library), self.cfg.layer_norm,
+                                                      self.cfg.q_heads))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
         # a few layouts regenerated every step (period 1) rather than more every few steps: under the caller's
         # vmap over runs a refresh's `lax.cond` runs either way, and its embedding (`_pool_x`) costs per layout
@@ -305,11 +316,15 @@ class Trainer:
                          self._groups(x2))
         return self._flat(x), shard.constrain(pool_x, self.mesh)
 
-    def q_values(self, params, x):
-        """Q(x, .) for replay inputs `x` (`_x`)."""
+    def q_values(self, params, x, all_heads: bool = False):
+        """Q(x, .) for replay inputs `x` (`_x`): [n, k], or with `all_heads` each head's [n, heads, k]."""
         if self.online:
-            return self.qnet.apply(params["q"], self.embed(params["repr"], x).astype(jnp.float32))
-        return self.qnet.apply(params, x)
+            return self.qnet.apply(params["q"], self.embed(params["repr"], x).astype(jnp.float32), all_heads)
+        return self.qnet.apply(params, x, all_heads)
+
+    def q_bootstrap(self, target, x):
+        """The target net's values to bootstrap from: Q, or with `q_heads` > 1 the min over its heads."""
+        return self.q_values(target, x, True).min(-2) if self.cfg.q_heads > 1 else self.q_values(target, x)
 
     def act(self, params, states):
         """(Q [n, k], Z [n, k] or None): what the high level reads of a batch, and the skill values its gate
@@ -370,20 +385,23 @@ class Trainer:
             disc = batch["disc"]
         else:
             disc = self._discount(batch["k"], gamma)
-        q = self.q_values(params, batch["z"])
-        q_sa = jnp.take_along_axis(q, batch["a"][:, None], axis=-1)[:, 0]
+        heads = c.q_heads > 1
+        q = self.q_values(params, batch["z"], heads)  # [B, k], or each head's [B, heads, k]
+        q_sa = jnp.take_along_axis(q, batch["a"].reshape((-1,) + (1,) * (q.ndim - 1)), axis=-1)[..., 0]
         mask = self.runnable(batch["z2"])
-        y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_values(target, batch["z2"]), batch["r"],
+        y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_bootstrap(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
-        per = self._per_error(q_sa - jax.lax.stop_gradient(y))
+        per = self._per_error(q_sa - jax.lax.stop_gradient(y[:, None] if heads else y))
         loss = per.mean()
+        if heads:
+            q_sa = q_sa.mean(-1)
         if c.noop_targets:
             loss = loss + noop.loss(self, target, batch["z"], q, gamma, batch.get("g"))
             if c.noop_augment:
                 if key is None:
                     raise ValueError("Trainer.loss: DDQNConfig.noop_augment draws its states from `key`, got None")
                 z_aug = noop.gated_copy(self, batch["z"], jax.random.fold_in(key, 1))
-                loss = loss + noop.loss(self, target, z_aug, self.q_values(params, z_aug), gamma)
+                loss = loss + noop.loss(self, target, z_aug, self.q_values(params, z_aug, heads), gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
