@@ -55,6 +55,23 @@ def test_clipped_double_q_loss_by_hand():
     np.testing.assert_allclose(q_sa, np.mean([qo[i, :, int(batch["a"][i])].mean() for i in range(3)]), rtol=1e-5)
 
 
+def test_x_dropout_zeroes_the_x_part_of_z_and_z2_together_and_needs_an_x():
+    """The chain's one-hot Z is 5 wide over 2 skills, so entries 2-4 play X: a dropped transition loses them in z
+    and z2 alike, a kept one keeps both, and the skill values are never touched."""
+    tr = _chain_trainer(x_dropout=0.5)
+    z, z2 = jax.random.uniform(jax.random.PRNGKey(0), (2, 400, 5)) + 0.1
+    out = tr._drop_x({"z": z, "z2": z2, "a": jnp.zeros(400, jnp.int32)}, jax.random.PRNGKey(1))
+    gone = np.asarray(out["z"][:, 2:] == 0).all(1)
+    np.testing.assert_array_equal(gone, np.asarray(out["z2"][:, 2:] == 0).all(1))
+    assert 150 < gone.sum() < 250 and not np.asarray(out["z"][~gone, 2:] == 0).any()
+    np.testing.assert_array_equal(np.asarray(out["z"][~gone]), np.asarray(z[~gone]))
+    np.testing.assert_array_equal(np.asarray(out["z"][:, :2]), np.asarray(z[:, :2]))
+    np.testing.assert_array_equal(np.asarray(out["z2"][:, :2]), np.asarray(z2[:, :2]))
+    with pytest.raises(ValueError, match="x_dropout zeroes the X"):  # Z alone: nothing past the skill values
+        Trainer(dataclasses.replace(TINY, x_dropout=0.5), M.make("MultiRoom-N2-S4"), OracleCritics(LIB),
+                OraclePolicy(LIB), LIB)
+
+
 def test_n_step_target_hand_example():
     """Windows of three transitions, discount 0.5 each: the rewards sum to the window's end, or to the first
     episode end, and the bootstrap starts from there."""
@@ -82,20 +99,22 @@ class OneHot:
         return jnp.zeros(obs.carrying.shape[:-1] + (self.dim,)).at[..., 0].set(1.0)
 
 
-def _chain_trainer(discount="per_decision", layer_norm=False, q_heads=1):
+def _chain_trainer(discount="per_decision", layer_norm=False, q_heads=1, x_dropout=0.0, dueling=False):
     cfg = dataclasses.replace(TINY, batch_size=64, discount=discount, loss="mse", layer_norm=layer_norm,
-                              q_heads=q_heads)
+                              q_heads=q_heads, x_dropout=x_dropout, dueling=dueling)
     two = (Skill("GoTo(door)", "goto", 4), Skill("GoTo(key)", "goto", 5))  # two actions: left, right
     return Trainer(cfg, M.make("MultiRoom-N2-S4"), OneHot(), OraclePolicy(two), two)
 
 
-@pytest.mark.parametrize("layer_norm,q_heads", [(False, 1), (True, 1), (False, 2)])
-def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps(layer_norm, q_heads):
+@pytest.mark.parametrize("layer_norm,q_heads,dueling", [(False, 1, False), (True, 1, False), (False, 2, False),
+                                                        (False, 1, True)])
+def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps(layer_norm, q_heads, dueling):
     """A 5-state chain: action 1 moves right, action 0 left; reaching state 4 terminates with reward 1.
     Every transition is in the replay; the greedy policy must go right everywhere. Transitions that end
     by truncation (not termination) must still bootstrap. The LayerNorm ablation (`DDQNConfig.layer_norm`) adds
-    a scale and bias per hidden layer, clipped double Q (`q_heads`) a network per head; both learn the same values."""
-    tr = _chain_trainer(layer_norm=layer_norm, q_heads=q_heads)
+    a scale and bias per hidden layer, clipped double Q (`q_heads`) a network per head, the dueling one a value
+    output beside the advantages; all learn the same values."""
+    tr = _chain_trainer(layer_norm=layer_norm, q_heads=q_heads, dueling=dueling)
     rows = []
     for s in range(4):
         for a in (0, 1):
@@ -111,7 +130,8 @@ def test_chain_smdp_learns_the_optimal_policy_and_truncation_bootstraps(layer_no
     names = set(ts.params["params"]) if q_heads == 1 else set(ts.params["params"]["VmapQNetwork_0"])
     if q_heads > 1:  # each head its own params, stacked on a leading axis
         assert {x.shape[0] for x in jax.tree.leaves(ts.params)} == {q_heads}
-    assert names == {f"Dense_{i}" for i in range(4)} | ({f"LayerNorm_{i}" for i in range(3)} if layer_norm else set())
+    want = {f"Dense_{i}" for i in range(5 if dueling else 4)}
+    assert names == want | ({f"LayerNorm_{i}" for i in range(3)} if layer_norm else set())
     one = replay.add(replay.init(64, jax.tree.map(lambda x: x[0], batch)), batch)
     ts = ts.replace(buffer=jax.tree.map(lambda x: x[None], one))  # the single env group
     step = jax.jit(lambda ts, k: tr._update(ts, hp, k)[0])

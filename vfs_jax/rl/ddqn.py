@@ -57,6 +57,10 @@ class DDQNConfig:
     hidden: tuple[int, ...] = (256, 256, 256)  # + the output layer: four fully connected layers
     q_heads: int = 1  # ablation, > 1: that many Q-networks, each regressed on one target, valued by their min at
     # the argmax of their mean (clipped double Q, Fujimoto et al. 2018: against overestimation); they act by the mean
+    x_dropout: float = 0.0  # ablation for VFS + X: each sampled transition's X (the input past the k skill values)
+    # is zeroed with this probability, in z and z2 alike, so Q also learns from Z(s) alone (`Trainer.loss`)
+    dueling: bool = False  # ablation: Q = V + A - mean(A) over the shared hidden layers (Wang et al. 2016), so a
+    # value level shared by every skill is fitted once, not once per skill's output
     layer_norm: bool = False  # ablation: LayerNorm before each hidden ReLU of Q (bounds what Q extrapolates to
     # inputs the replay has not shown; Ball et al. 2023, Gallici et al. 2024); off: the paper's plain MLP
     loss: str = "mse"  # the paper's squared TD error
@@ -106,6 +110,8 @@ class DDQNConfig:
             raise ValueError(f"DDQNConfig.loss must be one of {LOSSES}, got {self.loss!r}")
         if not (self.hidden and all(isinstance(h, int) and h > 0 for h in self.hidden)):
             raise ValueError(f"DDQNConfig.hidden must be positive ints, got {self.hidden!r}")
+        if not 0.0 <= self.x_dropout < 1.0:
+            raise ValueError(f"DDQNConfig.x_dropout must be in [0, 1), got {self.x_dropout}")
         if not 0.0 <= self.noop_augment < 1.0:
             raise ValueError(f"DDQNConfig.noop_augment must be in [0, 1), got {self.noop_augment}")
         if not 0.0 <= self.noop_augment_up <= 1.0:
@@ -144,13 +150,15 @@ class QNetwork(nn.Module):
     n_actions: int
     layer_norm: bool = False
     heads: int = 1  # > 1: `heads` such networks with their own params (`DDQNConfig.q_heads`)
+    dueling: bool = False  # `DDQNConfig.dueling`
 
     @nn.compact
     def __call__(self, z, all_heads: bool = False):
         """Q [..., n_actions]; with `heads` > 1 the mean over the heads, or with `all_heads` each [..., heads, n]."""
         if self.heads > 1:
             many = nn.vmap(QNetwork, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
-                           out_axes=-2, axis_size=self.heads)(self.hidden, self.n_actions, self.layer_norm)
+                           out_axes=-2, axis_size=self.heads)(self.hidden, self.n_actions, self.layer_norm,
+                                                              dueling=self.dueling)
             q = many(z)
             return q if all_heads else q.mean(-2)
         x = z
@@ -158,6 +166,8 @@ class QNetwork(nn.Module):
             x = nn.Dense(h)(x)
             x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
         q = nn.Dense(self.n_actions)(x)
+        if self.dueling:
+            q = nn.Dense(1)(x) + q - q.mean(-1, keepdims=True)
         return q[..., None, :] if all_heads else q
 
 
@@ -214,6 +224,10 @@ class Trainer:
         if self.gate_apart and self.cfg.noop_augment:
             raise ValueError("Trainer: DDQNConfig.noop_augment redraws the Z(s) in the DDQN's input; with the "
                              "critics read apart (Trainer.critics) there is none, so it must be 0")
+        if self.cfg.x_dropout and (self.online or self.gate_apart or self.embed.dim <= len(self.library)):
+            raise ValueError(f"Trainer: DDQNConfig.x_dropout zeroes the X of a frozen [Z, X] input; this one "
+                             f"({type(self.embed).__name__}, width {self.embed.dim}) has none past Z's "
+                             f"{len(self.library)} values")
         if self.cfg.noop_targets and not self.cfg.critic_gate:
             raise ValueError("Trainer: DDQNConfig.noop_targets needs critic_gate (the gate is what makes a skill's "
                              "outcome an exact one-step no-op)")
@@ -224,7 +238,7 @@ class Trainer:
             raise ValueError(f"Trainer: DDQNConfig.critic_gate needs gate_lo, one threshold per skill "
                              f"({len(self.library)}), got {self.gate_lo!r}")
         object.__setattr__(self, "qnet", QNetwork(tuple(self.cfg.hidden), len(self.library), self.cfg.layer_norm,
-                                                      self.cfg.q_heads))
+                                                      self.cfg.q_heads, self.cfg.dueling))
         ep_len = self.cfg.pool_episode_len or max(1, self.env.max_steps // 8)
         # a few layouts regenerated every step (period 1) rather than more every few steps: under the caller's
         # vmap over runs a refresh's `lax.cond` runs either way, and its embedding (`_pool_x`) costs per layout
@@ -385,6 +399,10 @@ class Trainer:
             disc = batch["disc"]
         else:
             disc = self._discount(batch["k"], gamma)
+        if c.x_dropout:
+            if key is None:
+                raise ValueError("Trainer.loss: DDQNConfig.x_dropout draws its masks from `key`, got None")
+            batch = self._drop_x(batch, jax.random.fold_in(key, 2))
         heads = c.q_heads > 1
         q = self.q_values(params, batch["z"], heads)  # [B, k], or each head's [B, heads, k]
         q_sa = jnp.take_along_axis(q, batch["a"].reshape((-1,) + (1,) * (q.ndim - 1)), axis=-1)[..., 0]
@@ -405,6 +423,14 @@ class Trainer:
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()
+
+    def _drop_x(self, batch, key):
+        """`x_dropout`: the batch with the X part (past the k skill values) of z and z2 zeroed for a random subset
+        of its transitions (one draw per transition, so the target is Q's over Z(s') alone too)."""
+        k = len(self.library)
+        drop = jax.random.bernoulli(key, self.cfg.x_dropout, batch["z"].shape[:1])[:, None]
+        zero = lambda z: z.at[:, k:].set(jnp.where(drop, 0.0, z[:, k:]))
+        return {**batch, "z": zero(batch["z"]), "z2": zero(batch["z2"])}
 
     def _per_error(self, err):
         """The loss of each TD error: squared (the paper's) or Huber (`DDQNConfig.loss`)."""
