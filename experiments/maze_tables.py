@@ -54,8 +54,10 @@ def _earlier(meta, rows) -> str:
         return ""
     rule = lambda r: ("" if r.get("explore_noop", False) == meta.get("explore_noop", False) else
                       f" ({'with' if r.get('explore_noop') else 'without'} the random skill after a no-op)")
+    here = runinfo.device_label(meta)
+    dev = lambda r: f", on {r['device']}" if r.get("device") not in (None, here) else ""
     return "\nRows from earlier calls (merged, same preset and skills): " + "; ".join(
-        f"{t}: commit {r['commit']}, {r['date']}, `{r['command']}`{rule(r)}" for t, r in old.items()) + ".\n"
+        f"{t}: commit {r['commit']}, {r['date']}{dev(r)}, `{r['command']}`{rule(r)}" for t, r in old.items()) + ".\n"
 
 
 def _repr(meta):
@@ -398,7 +400,8 @@ def earlier_rows(results: pathlib.Path, meta: dict, tasks) -> tuple[dict, dict, 
         return {}, {}, {}, {}
     old = json.loads(f.read_text())
     keep = lambda rows: {t: r for t, r in rows.items() if t not in tasks}
-    run = {**{k: old.get(k) for k in ("commit", "date", "command")}, "explore_noop": old.get("explore_noop", False)}
+    run = {**{k: old.get(k) for k in ("commit", "date", "command")}, "explore_noop": old.get("explore_noop", False),
+           "device": runinfo.device_label(old) if old.get("backend") else None}
     t1 = {t: {"run": run, **r} for t, r in keep(old.get("rows", {})).items()}
     t2_file = results / "table2.json"
     t2 = json.loads(t2_file.read_text()).get("rows", {}) if t2_file.exists() else {}

@@ -698,7 +698,8 @@ def main(argv=None):
             table1[task]["train_s_chunks"] = tr.timed_chunks  # train_s covers only these chunks
         if preset.ddqn.explore_noop:  # the policy as it trained: greedy, but a random skill after a no-op
             table1[task][NOOP_EVAL] = tr.evaluate(task, best, 0.0, after_noop=True)
-        table1[task]["run"] = {k: meta[k] for k in ("commit", "date", "command", "explore_noop")}
+        table1[task]["run"] = {**{k: meta[k] for k in ("commit", "date", "command", "explore_noop")},
+                               "device": runinfo.device_label(meta)}
         sweep_log[task] = {"configs": list(tr.p.sweep), "validation_success": getattr(tr, "sweep_scores", None),
                            "validation_spl": getattr(tr, "sweep_spl", None), "chosen": best}
         curves[task] = tr.history

@@ -162,6 +162,11 @@ def test_a_call_on_some_tasks_keeps_the_other_rows_of_the_same_kind_of_run(tmp_p
                    T.PAPER, T.PAPER_COL)
     assert "Rows from earlier calls" in md and "MultiRoom-N2-S4: commit aaa" in md and "MultiRoom-N6:" not in md
     assert "no-op" not in md  # the same exploration rule: nothing to say
+    assert ", on " not in md  # no device kept with the earlier row (nor another one): nothing to say
+    gpu_row = {**t1["MultiRoom-N2-S4"], "run": {**t1["MultiRoom-N2-S4"]["run"], "device": "gpu NVIDIA H100 80GB HBM3"}}
+    md_gpu = table1_md({**now, "backend": "cpu", "device_kind": "cpu", "reduced": True},
+                       {"MultiRoom-N2-S4": gpu_row, "MultiRoom-N6": row}, T.PAPER, T.PAPER_COL)
+    assert "MultiRoom-N2-S4: commit aaa, 2026-12-01, on gpu NVIDIA H100 80GB HBM3, `python" in md_gpu
     ruled = table1_md({**now, "explore_noop": True, "backend": "cpu", "device_kind": "cpu", "reduced": True},
                       {**t1, "MultiRoom-N6": row}, T.PAPER, T.PAPER_COL)
     assert "`python -m experiments.train_maze --x` (without the random skill after a no-op)" in ruled
