@@ -2,9 +2,8 @@
 for a few chunks, reading [Z(s), X(s)] for several X, and printing each chunk's training success and mean Q.
 
     python -m experiments.probe_concat [--task MultiRoom-N4-S5] [--variants vfs,zero,same,layout,cpc]
-        [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--n-step N] [--no-noop-targets]
-        [--fixed-layouts] [--layer-norm] [--q-heads H] [--x-dropout P] [--dueling]
-        [--json PATH]
+        [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--target-period T] [--n-step N]
+        [--no-noop-targets] [--fixed-layouts] [--layer-norm] [--q-heads H] [--x-dropout P] [--dueling] [--json PATH]
 
 X: `zero` (13 zeros: the Concat path with no information), `same` (Z(s) again), `layout` (a fixed random
 projection of the wall map: names the layout, says nothing of the state), `cpc` (the offline CPC encoder of
@@ -109,6 +108,7 @@ def main(argv=None):
     ap.add_argument("--cpc-dir", default="runs/repr/cpc/cpu")
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--gamma", type=float, default=None)
+    ap.add_argument("--target-period", type=int, default=None, help="updates between target copies (preset's: 500)")
     ap.add_argument("--n-step", type=int, default=1)
     ap.add_argument("--no-noop-targets", action="store_true")
     ap.add_argument("--fixed-layouts", action="store_true")
@@ -137,6 +137,10 @@ def main(argv=None):
     hp, _ = T._hp_grid(p.sweep, 1)
     if a.gamma is not None:
         hp = dataclasses.replace(hp, gamma=hp.gamma * 0 + a.gamma)
+    if a.target_period is not None:
+        if a.target_period < 1:
+            raise SystemExit(f"--target-period must be >= 1, got {a.target_period}")
+        hp = dataclasses.replace(hp, target_period=hp.target_period * 0 + a.target_period)
     out = {**runinfo.meta(), "command": " ".join(["python -m experiments.probe_concat", *(argv or sys.argv[1:])]),
            "reduced": True, "task": a.task, "ddqn": dataclasses.asdict(cfg), "runs": {}}
     for v in variants:

@@ -44,6 +44,8 @@ def test_probe_refuses_unknown_variants_and_chunks():
         P.main(["--variants", "vfs,pca"])
     with pytest.raises(SystemExit, match="--chunks must be >= 1"):
         P.main(["--chunks", "0"])
+    with pytest.raises(SystemExit, match="--target-period must be >= 1"):
+        P.main(["--target-period", "0"])
 
 
 def test_scale_applies_to_the_layout_fingerprint_too():
