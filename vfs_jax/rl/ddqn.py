@@ -403,23 +403,20 @@ class Trainer:
             if key is None:
                 raise ValueError("Trainer.loss: DDQNConfig.x_dropout draws its masks from `key`, got None")
             batch = self._drop_x(batch, jax.random.fold_in(key, 2))
-        heads = c.q_heads > 1
-        q = self.q_values(params, batch["z"], heads)  # [B, k], or each head's [B, heads, k]
-        q_sa = jnp.take_along_axis(q, batch["a"].reshape((-1,) + (1,) * (q.ndim - 1)), axis=-1)[..., 0]
+        q = self.q_values(params, batch["z"], True)  # each head's [B, heads, k] (a plain Q-network: one head)
+        q_sa = jnp.take_along_axis(q, batch["a"][:, None, None], axis=-1)[..., 0]
         mask = self.runnable(batch["z2"])
         y = ddqn_targets(self.q_values(params, batch["z2"]), self.q_bootstrap(target, batch["z2"]), batch["r"],
                          disc, batch["term"], mask)
-        per = self._per_error(q_sa - jax.lax.stop_gradient(y[:, None] if heads else y))
-        loss = per.mean()
-        if heads:
-            q_sa = q_sa.mean(-1)
+        loss = self._per_error(q_sa - jax.lax.stop_gradient(y)[:, None]).mean()
+        q_sa = q_sa.mean(-1)
         if c.noop_targets:
             loss = loss + noop.loss(self, target, batch["z"], q, gamma, batch.get("g"))
             if c.noop_augment:
                 if key is None:
                     raise ValueError("Trainer.loss: DDQNConfig.noop_augment draws its states from `key`, got None")
                 z_aug = noop.gated_copy(self, batch["z"], jax.random.fold_in(key, 1))
-                loss = loss + noop.loss(self, target, z_aug, self.q_values(params, z_aug, heads), gamma)
+                loss = loss + noop.loss(self, target, z_aug, self.q_values(params, z_aug, True), gamma)
         if self.online:
             loss = loss + self.embed.aux_weight * self.embed.aux_loss(params["repr"], batch["z"], key)
         return loss, q_sa.mean()

@@ -26,19 +26,17 @@ def loss(tr, target, x, q, gamma, gated=None):
     """The mean loss of one synthetic transition per skill of `gated` (bool[B, k]; default `mask(tr, x)`, which
     needs Z in x) at each replay input `x`: its Double-DQN target is the discounted value of x itself. It is
     added to the TD loss as its own mean: averaged together, the ~8 gated skills of a state outweighed the real
-    transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33). `q` is the online Q(x, .): its argmax
-    picks the action the target net values. With `q_heads` > 1, `q` is each head's [B, heads, k], the argmax
-    is their mean's and every head regresses on the same target (`Trainer.q_bootstrap`)."""
+    transition 8 to 1 and KC7 hardly learned in 40 chunks (session 33). `q` is each head's online Q(x, .),
+    [B, heads, k] (or [B, k]: one head): the argmax of their mean picks the action the target net values
+    (`Trainer.q_bootstrap`), and every head regresses on that target."""
     gated = mask(tr, x) if gated is None else gated
-    n, heads = q.shape[0], q.ndim == 3
+    q = q if q.ndim == 3 else q[:, None]
+    n = q.shape[0]
     one = tr._discount(jnp.ones((n,), jnp.int32), gamma)
-    y0 = ddqn_targets(jax.lax.stop_gradient(q.mean(1) if heads else q), tr.q_bootstrap(target, x), jnp.zeros((n,)),
-                      one, jnp.zeros((n,), bool), tr.runnable(None if tr.online else x))
-    y0 = jax.lax.stop_gradient(y0)
-    per0 = tr._per_error(q - (y0[:, None, None] if heads else y0[:, None]))
-    if heads:
-        return jnp.where(gated[:, None], per0, 0.0).sum() / jnp.maximum(gated.sum() * q.shape[1], 1)
-    return jnp.where(gated, per0, 0.0).sum() / jnp.maximum(gated.sum(), 1)
+    y0 = ddqn_targets(jax.lax.stop_gradient(q.mean(1)), tr.q_bootstrap(target, x), jnp.zeros((n,)), one,
+                      jnp.zeros((n,), bool), tr.runnable(None if tr.online else x))
+    per0 = tr._per_error(q - jax.lax.stop_gradient(y0)[:, None, None])
+    return jnp.where(gated[:, None], per0, 0.0).sum() / jnp.maximum(gated.sum() * q.shape[1], 1)
 
 
 def gated_copy(tr, z, key):
