@@ -288,16 +288,54 @@ def learning_curves(results: pathlib.Path, curves: dict, preset) -> None:
         plt.close(fig)
 
 
+def _tables_of(folder: pathlib.Path) -> pathlib.Path:
+    """The folder holding a call's tables: `folder`, or its `partial/` where the call was cut off after a task."""
+    for f in (folder, folder / "partial"):
+        if (f / "table1.json").exists():
+            return f
+    raise SystemExit(f"--merge: no table1.json in {folder} nor in {folder / 'partial'}")
+
+
+def merge(src: pathlib.Path, dst: pathlib.Path) -> tuple[str, ...]:
+    """Add the rows of another call's tables (`src`, e.g. a device call's results brought back) to `dst`'s, as
+    if that call had written into `dst` (`merged_rows`, `write_outputs`): its rows replace `dst`'s rows of the
+    same tasks, the others stay with their own commit and device, and Table 2 is `src`'s where it trained the
+    source. Tables of another kind of run (`MERGE_KEYS`) are refused, never set aside. Returns the tasks added."""
+    from experiments.train_maze import PRESETS
+
+    src = _tables_of(src)
+    t1 = json.loads((src / "table1.json").read_text())
+    meta = {k: v for k, v in t1.items() if k not in ("rows", "paper", "paper_spl")}
+    if diff := other_kind(dst, meta):
+        said = ", ".join(f"{k}: {a!r} in {dst}, {b!r} in {src}" for k, (a, b) in diff.items())
+        raise SystemExit(f"--merge: {src} holds another kind of run than {dst} ({said}); nothing merged")
+    read = lambda name, key: json.loads((src / name).read_text()).get(key, {}) if (src / name).exists() else {}
+    tasks = tuple(t1["rows"])
+    table2 = read("table2.json", "rows") if meta.get("transfer_source") in tasks else {}
+    rows1, rows2, sweeps, curves = merged_rows(dst, meta, tasks, t1["rows"], table2, read("sweep.json", "sweeps"),
+                                               read("curves.json", "curves"))
+    write_outputs(dst, {**meta, "partial": False}, PRESETS[meta["preset"]], rows1, rows2, sweeps, curves)
+    return tasks
+
+
 def main(argv=None):
-    """Re-render the markdown tables and the curves from a results folder's JSON files (no training)."""
+    """Re-render the markdown tables and the curves from a results folder's JSON files (no training), or first
+    merge another call's tables into it (`--merge SRC`)."""
     import argparse
 
     from experiments.train_maze import PAPER, PAPER_COL, PRESETS
 
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("results", nargs="?", default=str(ROOT / "results" / "maze"))
+    ap.add_argument("--merge", metavar="SRC", default=None,
+                    help="a results folder of another call of the same kind (e.g. a device call's): its rows "
+                         "join the tables in RESULTS (its partial/ when the call was cut off)")
     a = ap.parse_args(argv)
     res = pathlib.Path(a.results)
+    if a.merge:
+        tasks = merge(pathlib.Path(a.merge), res)
+        print(f"merged {', '.join(tasks)} from {a.merge} into {res}", file=sys.stderr)
+        return
     t1 = json.loads((res / "table1.json").read_text())
     t2 = json.loads((res / "table2.json").read_text())
     preset = PRESETS[t1["preset"]]
@@ -373,6 +411,9 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)
         default["seeds"] = None if n is None else n // meta["layouts"]
     pairs = {k: (_kind(old, k, default), _kind(meta, k, default)) for k in MERGE_KEYS}
+    fp = pairs["skills_fingerprint"]
+    if fp[0] is not None and fp[0] == fp[1]:  # the same skills read from another path (a device call's checkout)
+        pairs.pop("skills")
     return {k: v for k, v in pairs.items() if v[0] != v[1]}
 
 
