@@ -296,11 +296,12 @@ def _tables_of(folder: pathlib.Path) -> pathlib.Path:
     raise SystemExit(f"--merge: no table1.json in {folder} nor in {folder / 'partial'}")
 
 
-def merge(src: pathlib.Path, dst: pathlib.Path) -> tuple[str, ...]:
+def merge(src: pathlib.Path, dst: pathlib.Path, replace_other: bool = False) -> tuple[str, ...]:
     """Add the rows of another call's tables (`src`, e.g. a device call's results brought back) to `dst`'s, as
     if that call had written into `dst` (`merged_rows`, `write_outputs`): its rows replace `dst`'s rows of the
     same tasks, the others stay with their own commit and device, and Table 2 is `src`'s where it trained the
-    source. Tables of another kind of run (`MERGE_KEYS`) are refused, never set aside. Returns the tasks added."""
+    source. Tables of another kind of run (`MERGE_KEYS`) are refused, or with `replace_other` set aside into
+    `dst/replaced/` as train_maze does (never deleted). Returns the tasks added."""
     from experiments.train_maze import PRESETS
 
     src = _tables_of(src)
@@ -308,7 +309,11 @@ def merge(src: pathlib.Path, dst: pathlib.Path) -> tuple[str, ...]:
     meta = {k: v for k, v in t1.items() if k not in ("rows", "paper", "paper_spl")}
     if diff := other_kind(dst, meta):
         said = ", ".join(f"{k}: {a!r} in {dst}, {b!r} in {src}" for k, (a, b) in diff.items())
-        raise SystemExit(f"--merge: {src} holds another kind of run than {dst} ({said}); nothing merged")
+        if not replace_other:
+            raise SystemExit(f"--merge: {src} holds another kind of run than {dst} ({said}); nothing merged "
+                             "(--replace-other sets the folder's tables aside first)")
+        print(f"{dst} held the tables of another kind of run ({said}); moved them to {set_aside(dst)}",
+              file=sys.stderr)
     read = lambda name, key: json.loads((src / name).read_text()).get(key, {}) if (src / name).exists() else {}
     tasks = tuple(t1["rows"])
     table2 = read("table2.json", "rows") if meta.get("transfer_source") in tasks else {}
@@ -330,10 +335,15 @@ def main(argv=None):
     ap.add_argument("--merge", metavar="SRC", default=None,
                     help="a results folder of another call of the same kind (e.g. a device call's): its rows "
                          "join the tables in RESULTS (its partial/ when the call was cut off)")
+    ap.add_argument("--replace-other", action="store_true",
+                    help="with --merge: tables of another kind of run in RESULTS move to RESULTS/replaced/ first "
+                         "(default: refused)")
     a = ap.parse_args(argv)
     res = pathlib.Path(a.results)
+    if a.replace_other and not a.merge:
+        raise SystemExit("--replace-other applies to --merge only")
     if a.merge:
-        tasks = merge(pathlib.Path(a.merge), res)
+        tasks = merge(pathlib.Path(a.merge), res, a.replace_other)
         print(f"merged {', '.join(tasks)} from {a.merge} into {res}", file=sys.stderr)
         return
     t1 = json.loads((res / "table1.json").read_text())

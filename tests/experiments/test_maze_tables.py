@@ -66,3 +66,10 @@ def test_tables_of_another_kind_are_refused_and_nothing_is_written(tmp_path):
     assert (dst / "table1.json").read_text() == before and not (dst / "replaced").exists()
     with pytest.raises(SystemExit, match="no table1.json in"):
         MT.main([str(dst), "--merge", str(tmp_path / "none")])
+    with pytest.raises(SystemExit, match="--replace-other applies to --merge only"):
+        MT.main([str(dst), "--replace-other"])
+    # asked to, the folder's tables of the other kind are set aside (kept), and the call's rows alone are written
+    MT.main([str(dst), "--merge", str(src), "--replace-other"])
+    kept = list((dst / "replaced").iterdir())
+    assert len(kept) == 1 and (kept[0] / "table1.json").read_text() == before
+    assert set(json.loads((dst / "table1.json").read_text())["rows"]) == {"MultiRoom-N6"}
