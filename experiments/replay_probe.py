@@ -5,8 +5,9 @@ loops).
 
     python -m experiments.replay_probe runs/maze/cpu/learned/MultiRoom-N10-S4 [--chunk N] [--last 6400]
 
-A no-op is a transition whose Z' equals Z (a skill that did not run leaves the state, and so Z, unchanged;
-Z only: runs of an encoder trained with the DDQN keep observations and are refused).
+A no-op is a transition whose Z' equals Z (a skill that did not run leaves the state, and so Z, unchanged). A run
+of an encoder trained with the DDQN (Raw, VAE, CURL) keeps observations: there a no-op is an unchanged observation,
+and Q reads the checkpoint's own encoder. Frozen encoders (AE, CPC, VFS + X) keep their codes, read as Z is.
 """
 
 import argparse
@@ -17,8 +18,10 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from vfs_jax.repr.online import KINDS, OnlineEncoder
 from vfs_jax.rl.ddqn import QNetwork
 from vfs_jax.skills.library import default_library
+from vfs_jax.vfs import SkillObs
 
 
 def load(run_dir: pathlib.Path, chunk: int | None = None):
@@ -35,21 +38,41 @@ def load(run_dir: pathlib.Path, chunk: int | None = None):
     return tree, chunk, json.loads((run_dir / "config.json").read_text())
 
 
-def probe(tree, hidden, last: int) -> list[dict]:
-    """Per run: the last `last` transitions of env group 0's replay, summarized (see the module docstring)."""
+def _q_fn(net: QNetwork, online: OnlineEncoder | None):
+    """params, x -> Q [n, k] of replay inputs `x` (Z, or observations read by the run's own encoder)."""
+    if online is None:
+        return jax.jit(net.apply)
+    return jax.jit(lambda p, obs: net.apply(p["q"], online(p["repr"], obs)))
+
+
+def probe(tree, hidden, last: int, online: OnlineEncoder | None = None) -> list[dict]:
+    """Per run: the last `last` transitions of env group 0's replay, summarized (see the module docstring).
+    `online`: the run's encoder where its replay holds observations (`config.json`'s repr: raw, vae, curl)."""
     data = tree["buffer"]["data"]
-    if data["z"].ndim != 4:
-        raise SystemExit("replay_probe: this replay holds observations (an online encoder), not Z")
+    holds_obs = isinstance(data["z"], dict)
+    if holds_obs != (online is not None):
+        raise SystemExit(f"replay_probe: this replay holds {'observations' if holds_obs else 'Z'}, but the run's "
+                         f"config names {'an online encoder' if online is not None else 'no online encoder'}")
+    if not holds_obs and data["z"].ndim != 4:
+        raise SystemExit(f"replay_probe: expected Z of shape [runs, groups, capacity, k], got {data['z'].shape}")
     names = [s.name for s in default_library()]
-    net = QNetwork(tuple(hidden), len(names))
+    q_fn = _q_fn(QNetwork(tuple(hidden), len(names)), online)
     out = []
     for run in range(data["a"].shape[0]):
         cap = data["a"].shape[-1]
         n = min(last, int(tree["buffer"]["size"][run, 0]))
         idx = (int(tree["buffer"]["pos"][run, 0]) - 1 - np.arange(n)) % cap
-        z, a, k, r = (data[f][run, 0][idx] for f in ("z", "a", "k", "r"))
-        noop = np.abs(data["z2"][run, 0][idx] - z).max(-1) < 1e-6
-        q = np.asarray(net.apply(jax.tree.map(lambda v: v[run], tree["params"]), z))
+        pick = lambda field: jax.tree.map(lambda v: np.asarray(v[run, 0][idx]), data[field])
+        z, z2, a, k, r = (pick(f) for f in ("z", "z2", "a", "k", "r"))
+        if holds_obs:
+            noop = np.all([np.all(u.reshape(n, -1) == v.reshape(n, -1), -1) for u, v in
+                           zip(jax.tree.leaves(z), jax.tree.leaves(z2), strict=True)], 0)
+            z = SkillObs(image=z["image"], carrying=z["carrying"])
+        else:
+            noop = np.abs(z2 - z).max(-1) < 1e-6
+        params = jax.tree.map(lambda v: v[run], tree["params"])
+        q = np.concatenate([np.asarray(q_fn(params, jax.tree.map(lambda v: v[i: i + 1024], z)))
+                            for i in range(0, n, 1024)])
         greedy = q.argmax(-1)
         skills = []
         for o, name in enumerate(names):
@@ -74,7 +97,8 @@ def main(argv=None):
     if a.last < 1:
         raise SystemExit("--last must be >= 1")
     tree, chunk, cfg = load(a.run_dir, a.chunk)
-    res = probe(tree, cfg["ddqn"]["hidden"], a.last)
+    kind, dim = cfg.get("repr", "vfs"), cfg.get("repr_dim", 13)
+    res = probe(tree, cfg["ddqn"]["hidden"], a.last, OnlineEncoder(kind, dim) if kind in KINDS else None)
     print(f"{a.run_dir} at chunk {chunk}")
     for r in res:
         print(f"run {r['run']}: last {r['transitions']} transitions: rewarded {r['rewarded']:.4f}, "

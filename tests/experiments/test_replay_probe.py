@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from experiments import replay_probe
+from vfs_jax.repr.online import OnlineEncoder
 from vfs_jax.rl.ddqn import QNetwork
+from vfs_jax.vfs import SkillObs
 
 
 def _tree(runs=2, cap=8, k=13, hidden=(4,)):
@@ -49,6 +51,42 @@ def test_refusals(tmp_path):
     with pytest.raises(SystemExit, match="no checkpoints"):
         replay_probe.load(tmp_path)
     tree, _ = _tree()
-    tree["buffer"]["data"]["z"] = np.zeros((2, 1, 8, 25, 25, 3), np.uint8)  # an online encoder's observations
-    with pytest.raises(SystemExit, match="holds observations"):
+    tree["buffer"]["data"]["z"] = np.zeros((2, 1, 8, 25, 25, 3), np.float32)  # not [runs, groups, capacity, k]
+    with pytest.raises(SystemExit, match="expected Z of shape"):
         replay_probe.probe(tree, (4,), last=8)
+    tree, _ = _tree()
+    with pytest.raises(SystemExit, match="holds Z, but the run's config names an online encoder"):
+        replay_probe.probe(tree, (4,), last=8, online=OnlineEncoder("raw", 13))
+    obs_tree, _, _ = _obs_tree()
+    with pytest.raises(SystemExit, match="holds observations, but the run's config names no online encoder"):
+        replay_probe.probe(obs_tree, (4,), last=8)
+
+
+def _obs_tree(runs=1, cap=8):
+    """An online encoder's replay: observations (7x7 grids and the carried object), slots 0-2 changed by their skill."""
+    rng = np.random.default_rng(1)
+    image = rng.integers(0, 10, (runs, 1, cap, 7, 7, 3)).astype(np.uint8)
+    carrying = np.zeros((runs, 1, cap, 2), np.uint8)
+    image2, carrying2 = image.copy(), carrying.copy()
+    image2[:, :, :2, 3, 3, 0] += 1  # slots 0 and 1: the grid changed
+    carrying2[:, :, 2] = 5  # slot 2: only the carried object changed
+    tree, _ = _tree(runs, cap)
+    enc = OnlineEncoder("raw", 13)
+    q = QNetwork((4,), 13).init(jax.random.PRNGKey(0), jnp.zeros(13))
+    params = {"q": jax.tree.map(lambda x: np.asarray(x)[None], q), "repr": jax.tree.map(
+        lambda x: np.asarray(x)[None], enc.init(jax.random.PRNGKey(1)))}
+    data = {**tree["buffer"]["data"], "z": {"image": image, "carrying": carrying},
+            "z2": {"image": image2, "carrying": carrying2}}
+    data = jax.tree.map(lambda x: x[:runs], data)
+    return {"buffer": {**tree["buffer"], "data": data}, "params": params}, enc, (q, image, carrying)
+
+
+def test_an_online_encoders_replay_is_read_through_its_own_encoder():
+    tree, enc, (q, image, carrying) = _obs_tree()
+    r = replay_probe.probe(tree, (4,), last=8, online=enc)[0]
+    assert r["transitions"] == 8 and r["noop"] == pytest.approx(5 / 8)  # an unchanged observation is a no-op
+    p_repr = jax.tree.map(lambda x: x[0], tree["params"]["repr"])
+    z = enc(p_repr, SkillObs(image=image[0, 0], carrying=carrying[0, 0]))
+    greedy = np.asarray(QNetwork((4,), 13).apply(q, z)).argmax(-1)
+    for o, x in enumerate(r["skills"]):
+        assert x["greedy_share"] == pytest.approx(np.mean(greedy == o))
