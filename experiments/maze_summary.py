@@ -17,7 +17,7 @@ import pathlib
 
 from experiments import runinfo
 from experiments.maze_reprs import Repr
-from experiments.maze_tables import NOOP_EVAL, T2_NAMES, baseline_skills, noop_label, zero_shot
+from experiments.maze_tables import NOOP_EVAL, RMS_EPS, T2_NAMES, baseline_skills, noop_label, zero_shot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLS = {"MR2": ("MultiRoom-N2-S4",), "MR4": ("MultiRoom-N4-S5",), "MR6": ("MultiRoom-N6",),
@@ -46,7 +46,9 @@ def _label(meta) -> tuple[str, str]:
         skills = baseline_skills(meta)
     ungated = ", without the critic gate" if p == "learned" and not gate else ""
     mask = (rep.codes_label + ungated + (", ablation: action mask" if meta.get("action_mask") else "")
-            + (", ablation: LayerNorm in Q" if meta.get("layer_norm") else "") + noop_label(meta))
+            + (", ablation: LayerNorm in Q" if meta.get("layer_norm") else "")
+            + (f", variant: RMSProp eps {meta['rms_eps']:g}" if meta.get("rms_eps", RMS_EPS) != RMS_EPS else "")
+            + noop_label(meta))
     return f"{rep.paper_row()} ({skills}{mask})", rep.paper_row()
 
 

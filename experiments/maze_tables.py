@@ -9,6 +9,8 @@ import numpy as np
 from experiments import runinfo
 from vfs_jax.run import write_json
 
+RMS_EPS = 0.01  # DDQNConfig.rms_eps of every preset (DQN's), and of every table written before the key existed
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CEILINGS = (ROOT / "docs" / "oracle_ceiling_cpu.json", ROOT / "docs" / "oracle_ceiling_goal_cpu.json")  # oracle_ceiling
 
@@ -103,6 +105,9 @@ def row_note(meta) -> str:
                  "not-runnable threshold (`--action-mask`; the paper's Q-net sees no mask).")
     if meta.get("layer_norm"):
         note += " Ablation: the Q-network has LayerNorm before each hidden ReLU (`--layer-norm`; the paper's has none)."
+    if meta.get("rms_eps", RMS_EPS) != RMS_EPS:
+        note += (f" Variant: RMSProp's epsilon is {meta['rms_eps']:g} (`--rms-eps`), inside the square root, where the "
+                 f"presets keep DQN's {RMS_EPS:g}.")
     if meta.get("critic_gate") and not meta.get("noop_targets"):
         note += (" Without the no-op targets (`--no-noop-targets`; the learner before session 35): a gated skill's Q "
                  "is trained only where the replay holds its no-op.")
@@ -395,7 +400,7 @@ def noop_label(meta) -> str:
 
 # "skills_fingerprint": the same skills folder retrained holds other skills (tables before the key: None)
 MERGE_KEYS = ("preset", "repr", "repr_dim", "repr_standardize", "critics", "policies", "critic_gate", "action_mask",
-              "layer_norm", *NOOP_VARIANTS, "skills", "skills_fingerprint", "seeds")
+              "layer_norm", "rms_eps", *NOOP_VARIANTS, "skills", "skills_fingerprint", "seeds")
 
 
 def _kind(table: dict, key: str, default: dict):
@@ -415,7 +420,7 @@ def other_kind(results: pathlib.Path, meta: dict) -> dict:
     # tables written before a key existed hold its default; before "seeds" existed, a row's episode count
     # (layouts x seeds) tells them
     default = {"repr": "vfs", "repr_dim": 13, "repr_standardize": False, "critic_gate": False, "action_mask": False,
-               "layer_norm": False, **NOOP_VARIANTS,
+               "layer_norm": False, "rms_eps": RMS_EPS, **NOOP_VARIANTS,
                "skills_fingerprint": None}
     if "seeds" not in old and meta.get("layouts"):
         n = next((r["eps_0.05"]["n"] for r in old.get("rows", {}).values()), None)

@@ -3,15 +3,16 @@ for a few chunks, reading [Z(s), X(s)] for several X, and printing each chunk's 
 
     python -m experiments.probe_concat [--task MultiRoom-N4-S5] [--variants vfs,zero,same,layout,cpc]
         [--chunks 6] [--cpc-dir runs/repr/cpc/cpu] [--scale 1.0] [--gamma G] [--target-period T] [--n-step N]
-        [--no-noop-targets] [--fixed-layouts] [--layer-norm] [--q-heads H] [--x-dropout P] [--dueling] [--json PATH]
+        [--no-noop-targets] [--fixed-layouts] [--layer-norm] [--q-heads H] [--x-dropout P] [--dueling]
+        [--rms-eps E] [--json PATH]
 
 X: `zero` (13 zeros: the Concat path with no information), `same` (Z(s) again), `layout` (a fixed random
 projection of the wall map: names the layout, says nothing of the state), `cpc` (the offline CPC encoder of
 `--cpc-dir`; it and `layout` times `--scale`), `vfs` (Z(s) alone). The skills are the learned ones of `--skills`
 with their critic gate and the preset's no-op targets, as in `make train-maze`. `--fixed-layouts` keeps the env
 pool's layouts for the whole run (never refreshed), to tell generalisation over layouts from learning at all.
-`--layer-norm`, `--q-heads`, `--x-dropout` and `--dueling` set the DDQN ablations of `DDQNConfig`. REDUCED: one
-seed, a few chunks; training success is over the episodes each chunk ends (epsilon-greedy).
+`--layer-norm`, `--q-heads`, `--x-dropout`, `--dueling` and `--rms-eps` set the DDQN ablations of `DDQNConfig`.
+REDUCED: one seed, a few chunks; training success is over the episodes each chunk ends (epsilon-greedy).
 """
 
 import argparse
@@ -117,6 +118,8 @@ def main(argv=None):
     ap.add_argument("--dueling", action="store_true", help="a dueling Q-network (DDQNConfig.dueling)")
     ap.add_argument("--x-dropout", type=float, default=0.0, help="zero X in this share of the sampled transitions "
                     "(DDQNConfig.x_dropout)")
+    ap.add_argument("--rms-eps", type=float, default=None,
+                    help="RMSProp's epsilon, inside the square root as DQN's (DDQNConfig.rms_eps; preset's: 0.01)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     variants = a.variants.split(",")
@@ -130,8 +133,11 @@ def main(argv=None):
                                                                                           period=10 ** 9))
     p = T.PRESETS["cpu"].for_task(a.task)
     noop = T.noop_options(True, False if a.no_noop_targets else None, None, False, 0.0, True)
+    if a.rms_eps is not None and a.rms_eps <= 0:
+        raise SystemExit(f"--rms-eps must be > 0, got {a.rms_eps}")
     cfg = dataclasses.replace(p.ddqn, critic_gate=True, layer_norm=a.layer_norm, q_heads=a.q_heads,
-                              x_dropout=a.x_dropout, dueling=a.dueling, **noop)
+                              x_dropout=a.x_dropout, dueling=a.dueling, **noop,
+                              **({} if a.rms_eps is None else {"rms_eps": a.rms_eps}))
     if a.n_step > 1:  # n-step windows need a buffer that is a multiple of the env count
         cfg = dataclasses.replace(cfg, n_step=a.n_step, buffer_size=cfg.buffer_size // cfg.n_envs * cfg.n_envs)
     hp, _ = T._hp_grid(p.sweep, 1)

@@ -36,7 +36,15 @@ from tqdm import tqdm
 import envs.maze as M
 from experiments import maze_jobs, runinfo
 from experiments import maze_reprs as R
-from experiments.maze_tables import NOOP_EVAL, NOOP_VARIANTS, merged_rows, noop_changes, noop_defaults, write_outputs
+from experiments.maze_tables import (
+    NOOP_EVAL,
+    NOOP_VARIANTS,
+    RMS_EPS,
+    merged_rows,
+    noop_changes,
+    noop_defaults,
+    write_outputs,
+)
 from vfs_jax import shard
 from vfs_jax.repr import OracleCritics
 from vfs_jax.rl import evaluate as E
@@ -542,6 +550,9 @@ def main(argv=None):
                          "(DDQNConfig.noop_augment); default 0.3 with the targets, another P is labelled apart")
     ap.add_argument("--layer-norm", action="store_true",
                     help="ablation: LayerNorm before each hidden ReLU of the Q-network (DDQNConfig.layer_norm)")
+    ap.add_argument("--rms-eps", type=float, default=None, metavar="E",
+                    help="variant: RMSProp's epsilon, inside the square root as DQN's (DDQNConfig.rms_eps; the "
+                         "presets' 0.01, DQN's); results in an 'eps<E>' folder, labelled apart")
     ap.add_argument("--noop-augment-up", type=float, default=0.0, metavar="Q",
                     help="with --noop-augment: each value of the copy not redrawn below its gate is, with "
                          "probability Q, redrawn uniformly in [gate, 1] (DDQNConfig.noop_augment_up)")
@@ -615,6 +626,10 @@ def main(argv=None):
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, action_mask=True))
     if a.layer_norm:
         preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, layer_norm=True))
+    if a.rms_eps is not None:
+        if not a.rms_eps > 0:
+            raise SystemExit(f"--rms-eps must be > 0, got {a.rms_eps}")
+        preset = dataclasses.replace(preset, ddqn=dataclasses.replace(preset.ddqn, rms_eps=a.rms_eps))
     try:
         noop = noop_options(a.critic_gate, a.noop_targets, a.noop_augment, a.noop_achieved, a.noop_augment_up,
                             rep.input_has_z)
@@ -626,6 +641,7 @@ def main(argv=None):
                          "gate only; drop --no-critic-gate, or pass --critics oracle (the skills' own initiation)")
     sub = "_".join(x for x in (rep.sub(a.critics, a.policies), "masked" if a.action_mask else "",
                                "ln" if a.layer_norm else "",
+                               f"eps{a.rms_eps:g}" if preset.ddqn.rms_eps != RMS_EPS else "",
                                *noop_tags(a.critic_gate, noop, rep.input_has_z)) if x)
     out = pathlib.Path(a.out or f"runs/maze/{preset.name}") / sub
     results = ROOT / preset.results if not pathlib.Path(preset.results).is_absolute() else pathlib.Path(preset.results)
@@ -663,6 +679,7 @@ def main(argv=None):
     meta = {**runinfo.meta("flax", "optax", "orbax-checkpoint"), "command": command, "preset": preset.name,
             "reduced": preset.name != "full", "critics": a.critics, "policies": a.policies,
             "critic_gate": a.critic_gate, "action_mask": a.action_mask, "layer_norm": a.layer_norm,
+            "rms_eps": preset.ddqn.rms_eps,
             **{k: getattr(preset.ddqn, k) for k in NOOP_VARIANTS},
             "explore_noop": preset.ddqn.explore_noop,
             "skills": skills_dir or None, "skills_fingerprint": skills_fingerprint(skills_dir) if skills_dir else None,

@@ -292,6 +292,27 @@ def test_action_mask_ablation_is_labelled_and_refused_without_z():
     assert "LayerNorm before each hidden ReLU" in row_note(ln) and "LayerNorm" not in row_note(meta)
 
 
+def test_another_rmsprop_epsilon_is_a_labelled_variant_of_its_own_kind(tmp_path):
+    from experiments import maze_summary
+    from experiments.maze_tables import RMS_EPS, other_kind, row_note
+    from vfs_jax.rl.ddqn import DDQNConfig
+    from vfs_jax.run import write_json
+
+    assert DDQNConfig().rms_eps == RMS_EPS == T.PRESETS["cpu"].ddqn.rms_eps == T.PRESETS["full"].ddqn.rms_eps
+    meta = {"repr": "raw", "critics": "learned", "policies": "learned", "critic_gate": True, "noop_targets": True}
+    eps = {**meta, "rms_eps": 1e-5}
+    assert maze_summary._label(eps)[0].endswith(", variant: RMSProp eps 1e-05)")
+    assert "variant" not in maze_summary._label({**meta, "rms_eps": RMS_EPS})[0] == maze_summary._label(meta)[0]
+    assert "RMSProp's epsilon is 1e-05 (`--rms-eps`)" in row_note(eps) and "RMSProp" not in row_note(meta)
+    write_json(tmp_path / "table1.json", {"preset": "cpu", **meta, "rows": {}})  # a table from before the key
+    assert other_kind(tmp_path, {"preset": "cpu", **meta, "rms_eps": RMS_EPS}) == {}
+    assert set(other_kind(tmp_path, {"preset": "cpu", **eps})) == {"rms_eps"}
+    with pytest.raises(SystemExit, match="--rms-eps must be > 0, got 0.0"):
+        T.main(["--preset", "smoke", "--rms-eps", "0"])
+    with pytest.raises(ValueError, match="DDQNConfig.rms_eps must be > 0"):
+        DDQNConfig(rms_eps=-1.0)
+
+
 def test_standardize_codes_is_refused_without_an_offline_encoder_or_its_stats(tmp_path):
     from vfs_jax.repr import baselines as B
 

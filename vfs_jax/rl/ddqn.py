@@ -65,7 +65,8 @@ class DDQNConfig:
     # inputs the replay has not shown; Ball et al. 2023, Gallici et al. 2024); off: the paper's plain MLP
     loss: str = "mse"  # the paper's squared TD error
     rms_decay: float = 0.95
-    rms_eps: float = 0.01
+    rms_eps: float = 0.01  # inside the square root (optax's eps_in_sqrt), as DQN's "min squared gradient": updates
+    # are lr * g / sqrt(var(g) + rms_eps), so gradients far below sqrt(rms_eps) = 0.1 take SGD steps of lr * 10 (docs)
     max_grad_norm: float = 10.0
     eps_start: float = 1.0
     eps_end: float = 0.05
@@ -123,6 +124,8 @@ class DDQNConfig:
         if self.noop_augment and not self.noop_targets:
             raise ValueError("DDQNConfig.noop_augment needs noop_targets (it adds their exact targets at "
                              "augmented states)")
+        if not self.rms_eps > 0:
+            raise ValueError(f"DDQNConfig.rms_eps must be > 0, got {self.rms_eps}")
         if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
             raise ValueError(f"DDQNConfig needs 0 <= eps_end <= eps_start <= 1, got {self.eps_end}, {self.eps_start}")
 
