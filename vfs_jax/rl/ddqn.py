@@ -12,7 +12,7 @@ between progress updates and checkpoints.
 
 Choices the paper leaves open (documented in docs/ARCHITECTURE.md, measured in results/maze):
 - RMSProp as in DQN (Mnih et al. 2015): decay 0.95 ("momentum 0.95" read as the squared-gradient
-  decay), centred, eps 0.01.
+  decay), centred, eps 0.01 inside the square root (`rms_eps`; smaller values are a variant, README session 41).
 - SMDP discounting: `discount="per_step"` bootstraps with gamma ** k for a skill that used k low-level
   steps, `"per_decision"` with gamma per skill.
 - Bootstrap through truncation (the episode budget ran out), never through termination.
