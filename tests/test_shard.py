@@ -113,6 +113,7 @@ def test_ddqn_runs_and_env_groups_sharded_equal_one_device():
     assert int(_run(DDQN)) > 0  # the runs did learn (updates happened)
 
 
+@pytest.mark.slow  # CI shards the DDQN (above); ~70 s
 def test_a2c_and_mpc_sharded_over_envs_equal_one_device():
     assert float(_run("CRITICS = False" + SKILLS)) > 0
 

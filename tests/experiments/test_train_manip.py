@@ -65,6 +65,7 @@ def test_rerun_reuses_data_critics_and_models(smoke):
     assert len(calls) == 2 and "Rows by the call that measured them" in md
 
 
+@pytest.mark.slow  # CI runs other planners as rows of their own in the rerun test above; ~45 s
 def test_another_planner_budget_is_a_row_of_its_own(smoke):
     root, args, payload = smoke
     data = str(root / "out" / "Tabletop-O5" / "data")

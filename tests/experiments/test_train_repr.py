@@ -16,11 +16,12 @@ import pytest
 from experiments import train_maze as T
 from experiments import train_repr as R
 from experiments.maze_reprs import BASELINES, PAPER_NAMES
+from tests.marks import ci_cases
 
 CI_E2E = ("cpc",)  # CURL runs end to end in CI over the learned, gated skills (test_train_skills.py)
 
 
-@pytest.mark.parametrize("rep", [r if r in CI_E2E else pytest.param(r, marks=pytest.mark.slow) for r in BASELINES])
+@pytest.mark.parametrize("rep", ci_cases(BASELINES, CI_E2E))
 def test_every_baseline_trains_and_runs_under_the_ddqn(tmp_path, rep):
     enc = tmp_path / "enc"
     args = ["--preset", "smoke", "--repr", rep, "--policies", "oracle", "--out", str(tmp_path / "maze")]

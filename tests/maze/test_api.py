@@ -10,6 +10,7 @@ import pytest
 
 import envs.maze as M
 from envs.maze import gym as maze_gym
+from tests.marks import ci_cases
 
 
 def test_replaced_max_steps_takes_effect_everywhere():
@@ -56,7 +57,8 @@ def test_public_front_ends_have_docstrings():
     assert "1.9" in inspect.getdoc(M.Env.step)  # the in-jit action rule is documented
 
 
-@pytest.mark.parametrize("name", M.NAMES)
+@pytest.mark.parametrize("name", ci_cases(M.NAMES, [n for n in M.NAMES if n not in (
+    "KeyCorridor-S6R3", "KeyCorridorGoal-S3R3", "KeyCorridorGoal-S6R3")]))  # CI: KeyCorridor-S3R3 for that family
 def test_objects_are_the_object_types_the_generator_places(name):
     """`Env.objects` (a task's skills derive from it): exactly the object types found over 64 layouts."""
     from envs.maze import constants as C

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import envs.maze as M
+from tests.marks import ci_cases
 from tests.maze.conftest import batched_replay
 from tests.maze.helpers import record_rollout
 
@@ -21,7 +22,9 @@ REQUIRED = {
 }
 
 
-@pytest.mark.parametrize("name", M.NAMES)
+# CI: one task per step rule set (rooms and doors, key and locked door, goal square, DoorKey); the rest slow
+@pytest.mark.parametrize("name", ci_cases(M.NAMES, ("MultiRoom-N2-S4", "KeyCorridor-S3R3", "KeyCorridorGoal-S3R3",
+                                                    "DoorKey-8x8")))
 def test_step_equivalence(name):
     mg = M.make_minigrid(name)
     rng = np.random.default_rng(1234)

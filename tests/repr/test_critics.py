@@ -299,6 +299,7 @@ def test_colour_match_bit_marks_the_cells_of_the_carried_colour():
     assert diff.max() > 1e-3 and diff[~near].max() < 1e-6
 
 
+@pytest.mark.slow  # `per_skill` is an ablation option; ~55 s
 def test_per_skill_critics_are_independent_networks():
     """`per_skill=True`: one PoseMaps per skill, stacked; head j's value depends on slice j of the params
     only, and the values have the shared critics' shape."""
@@ -316,6 +317,7 @@ def test_per_skill_critics_are_independent_networks():
         LearnedCritics(LIB, per_skill=True)
 
 
+@pytest.mark.slow  # CI: test_fast_z_equals_the_full_output_layer checks Z's fast path; ~70 s
 def test_chunked_z_equals_one_wide_vmap():
     """Z(s) of a batch in chunks (`vfs_jax.chunks`, the CPU default) is the one-vmap value bit for bit, as a
     batch call and under an outer vmap; with `tol=None` (differentiable) there is no chunking."""

@@ -31,6 +31,7 @@ def test_double_dqn_target_hand_example():
     np.testing.assert_allclose(y, [0.9 * 20.0])  # masked: action 2 is the online argmax
 
 
+@pytest.mark.slow  # `q_heads` is a probe-only ablation; ~60 s
 def test_clipped_double_q_loss_by_hand():
     """`q_heads` = 2: the target is the min over the target net's heads at the argmax of the online heads' mean,
     and each head regresses on it (TD part alone: no gate, no no-op targets)."""
@@ -215,6 +216,7 @@ def test_bad_config_names_the_field(field, value):
         hparams(gamma=1.5)
 
 
+@pytest.mark.slow  # n-step returns are an ablation (every preset: 1 step); ~65 s
 def test_n_step_config_and_a_chunk_on_the_maze():
     with pytest.raises(ValueError, match="DDQNConfig.buffer_size must be a multiple of n_envs"):
         DDQNConfig(n_step=3, n_envs=64, buffer_size=100_001)

@@ -31,6 +31,7 @@ def _chunk(tr, key=0):
     return ts, m
 
 
+@pytest.mark.slow  # CI runs the critics-apart path in the two baseline tests below; ~105 s
 def test_reading_the_critics_apart_equals_reading_them_from_z():
     """With the critics as the DDQN's own input, the gate read apart gives the same chunk (same params, loss and
     replay), and the replay's kept mask "g" is the gate's reading of each stored Z."""

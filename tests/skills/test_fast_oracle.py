@@ -8,6 +8,7 @@ import pytest
 
 import envs.maze as M
 from envs.maze import constants as C
+from tests.marks import ci_cases
 from tests.maze.test_core import room, state_of
 from tests.skills.test_oracle_executor import _layouts
 from vfs_jax.skills import OraclePolicy, default_library, exact_values, execute, initiation, oracle, posebits
@@ -23,7 +24,7 @@ def _mid_task_states(name, n=48):
     return jax.tree.map(lambda *x: jnp.concatenate(x), *parts)
 
 
-@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize("name", ci_cases(TASKS, ("MultiRoom-N2-S4", "KeyCorridor-S3R3")))  # CI: one of each family
 def test_values_gates_and_actions_equal_the_reference(name):
     states = _mid_task_states(name)
     fast = np.asarray(jax.jit(jax.vmap(lambda s: exact_values(s, LIB)))(states))
@@ -47,7 +48,7 @@ def test_values_gates_and_actions_equal_the_reference(name):
     np.testing.assert_array_equal(np.asarray(fa)[runnable], np.asarray(ra)[runnable])
 
 
-@pytest.mark.parametrize("name", ["MultiRoom-N6", "KeyCorridor-S6R3"])
+@pytest.mark.parametrize("name", ci_cases(["MultiRoom-N6", "KeyCorridor-S6R3"], ("KeyCorridor-S6R3",)))
 def test_executions_equal_the_reference(name):
     env = M.make(name)
     states = _mid_task_states(name, 24)

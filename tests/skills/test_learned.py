@@ -100,6 +100,7 @@ def test_learned_policy_gates_and_branches():
     assert np.asarray(theirs[2]).any()  # some given skill succeeds from these states: not a vacuous match
 
 
+@pytest.mark.slow  # CI runs the grouped path end to end (the train_skills smoke); ~80 s
 def test_grouped_executions_equal_per_skill_ones():
     """`skill_returns` runs a policy's groups of skills (`skill_groups`) as one vmapped program with a traced
     id: the same returns, steps, success and final poses as one program per skill with a concrete id."""
@@ -167,6 +168,7 @@ def test_skillnet_rejects_bad_config():
         SkillNet((0,), tau=0)
 
 
+@pytest.mark.slow  # CI: test_batch_execution_equals_vmapped_executions checks the DDQN's execution path
 def test_chunked_goto_maps_give_the_same_executions():
     """`LearnedPolicy.chunk`: the GoTo maps of a vmapped batch computed a few states at a time give the
     same executions (steps, success, final state) as one wide vmap."""

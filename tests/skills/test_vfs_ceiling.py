@@ -10,6 +10,7 @@ import envs.maze as M
 from envs.maze import constants as C
 from envs.maze.bfs import optimal_steps
 from experiments.oracle_ceiling import run_task
+from tests.marks import ci_cases
 from tests.skills.test_oracle_executor import _layouts
 from vfs_jax.repr import OracleCritics
 from vfs_jax.skills import default_library, exact_values
@@ -45,7 +46,7 @@ def test_skill_obs_accepts_batched_states():
     np.testing.assert_array_equal(two.image.reshape(batched.image.shape), batched.image)
 
 
-@pytest.mark.parametrize("name", M.PAPER_TASKS)
+@pytest.mark.parametrize("name", ci_cases(M.PAPER_TASKS, ("MultiRoom-N2-S4", "KeyCorridor-S3R3")))
 def test_scripted_ceiling_solves_the_task(name):
     r = run_task(name, episodes=24, seed=5)
     assert r["success"] >= 0.99, r
@@ -82,7 +83,7 @@ def _exhaustive_optimum(env, state, max_depth=60):
     return None
 
 
-@pytest.mark.parametrize("name", ["MultiRoom-N2-S4", "DoorKey-8x8"])
+@pytest.mark.parametrize("name", ci_cases(["MultiRoom-N2-S4", "DoorKey-8x8"], ("MultiRoom-N2-S4",)))  # DoorKey: ~2 min
 def test_optimal_steps_equal_exhaustive_search(name):
     env = M.make(name)
     opt = jax.jit(lambda s: optimal_steps(s, env.plan))
