@@ -65,7 +65,7 @@ def test_refusals(tmp_path):
 def _obs_tree(runs=1, cap=8):
     """An online encoder's replay: observations (7x7 grids and the carried object), slots 0-2 changed by their skill."""
     rng = np.random.default_rng(1)
-    image = rng.integers(0, 10, (runs, 1, cap, 7, 7, 3)).astype(np.uint8)
+    image = rng.integers(0, (10, 6, 3), (runs, 1, cap, 7, 7, 3)).astype(np.uint8)  # type, colour, state in range
     carrying = np.zeros((runs, 1, cap, 2), np.uint8)
     image2, carrying2 = image.copy(), carrying.copy()
     image2[:, :, :2, 3, 3, 0] += 1  # slots 0 and 1: the grid changed
@@ -85,8 +85,36 @@ def test_an_online_encoders_replay_is_read_through_its_own_encoder():
     tree, enc, (q, image, carrying) = _obs_tree()
     r = replay_probe.probe(tree, (4,), last=8, online=enc)[0]
     assert r["transitions"] == 8 and r["noop"] == pytest.approx(5 / 8)  # an unchanged observation is a no-op
+    assert np.isfinite(r["q_std_over_states"])
     p_repr = jax.tree.map(lambda x: x[0], tree["params"]["repr"])
     z = enc(p_repr, SkillObs(image=image[0, 0], carrying=carrying[0, 0]))
     greedy = np.asarray(QNetwork((4,), 13).apply(q, z)).argmax(-1)
     for o, x in enumerate(r["skills"]):
         assert x["greedy_share"] == pytest.approx(np.mean(greedy == o))
+
+
+def test_decodable_reads_a_linear_code_and_not_noise():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(400, 5))
+    z = x @ rng.normal(size=(5, 3)) + 0.5
+    assert replay_probe.decodable(x, z) > 0.99
+    assert replay_probe.decodable(rng.normal(size=(400, 5)), z) < 0.1  # features that carry nothing of z
+    # repeated states (no-ops) collapse to one row each: ten copies read the same as one
+    noisy = z + rng.normal(size=z.shape)
+    assert replay_probe.decodable(np.tile(x, (10, 1)), np.tile(noisy, (10, 1))) == pytest.approx(
+        replay_probe.decodable(x, noisy))
+    with pytest.raises(ValueError, match="at least 4 distinct"):
+        replay_probe.decodable(np.ones((50, 2)), np.ones((50, 3)))
+    with pytest.raises(ValueError, match="the same n"):
+        replay_probe.decodable(x, z[:10])
+
+
+def test_the_z_read_out_of_an_online_run_and_its_refusal():
+    tree, enc, _ = _obs_tree()
+    p_repr = jax.tree.map(lambda x: x[0], tree["params"]["repr"])
+    r = replay_probe.probe(tree, (4,), last=8, online=enc, z_of=lambda o: enc(p_repr, o)[:, :3])[0]
+    assert r["x_std_over_states"] > 0 and r["fresh_x_std_over_states"] > 0 and r["z_std_over_states"] > 0
+    assert np.isfinite(r["z_from_x_r2"]) and np.isfinite(r["z_from_fresh_x_r2"])
+    z_tree, _ = _tree()
+    with pytest.raises(SystemExit, match="--skills reads Z from an online encoder"):
+        replay_probe.probe(z_tree, (4,), last=8, z_of=lambda o: o)
