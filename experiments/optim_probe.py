@@ -28,20 +28,16 @@ def _moments(opt_state) -> tuple[dict, dict]:
     """(mu, nu) kernels of centred RMSProp's state, found by their field names anywhere in the optax chain."""
     found = {}
 
-    def walk(x):
-        if hasattr(x, "_fields"):
-            for f in x._fields:
-                if f in ("mu", "nu"):
-                    found[f] = _kernels(getattr(x, f))
-                walk(getattr(x, f))
-        elif isinstance(x, dict):
-            for k, v in x.items():
-                if k in ("mu", "nu") and isinstance(v, dict):
-                    found[k] = _kernels(v)
+    def walk(x):  # optax's named tuples live, or orbax restores them as dicts
+        fields = x._asdict() if hasattr(x, "_fields") else x if isinstance(x, dict) else None
+        if fields is None:
+            for v in x if isinstance(x, list | tuple) else ():
                 walk(v)
-        elif isinstance(x, list | tuple):
-            for v in x:
-                walk(v)
+            return
+        for k, v in fields.items():
+            if k in ("mu", "nu"):
+                found[k] = _kernels(v)
+            walk(v)
 
     walk(opt_state)
     if set(found) != {"mu", "nu"}:

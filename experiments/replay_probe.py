@@ -69,9 +69,9 @@ def decodable(x, z, ridge: float = 1e-3) -> float:
     return float(1.0 - ((test - a[m:] @ w) ** 2).sum() / total) if total > 0 else float("nan")
 
 
-def _batched(fn, params, obs, n: int):
-    return np.concatenate([np.asarray(fn(params, jax.tree.map(lambda v: v[i: i + 1024], obs)))
-                           for i in range(0, n, 1024)])
+def _batched(fn, obs, n: int):
+    """fn(obs) over `n` observations (or codes) in batches of 1,024, as one numpy array."""
+    return np.concatenate([np.asarray(fn(jax.tree.map(lambda v: v[i: i + 1024], obs))) for i in range(0, n, 1024)])
 
 
 def probe(tree, hidden, last: int, online: OnlineEncoder | None = None, z_of=None) -> list[dict]:
@@ -90,6 +90,8 @@ def probe(tree, hidden, last: int, online: OnlineEncoder | None = None, z_of=Non
         raise SystemExit(f"replay_probe: expected Z of shape [runs, groups, capacity, k], got {data['z'].shape}")
     names = [s.name for s in default_library()]
     q_fn = _q_fn(QNetwork(tuple(hidden), len(names)), online)
+    if z_of is not None:  # the embedding and a fresh encoder's params, once for every run
+        emb, fresh = jax.jit(online), online.init(jax.random.PRNGKey(0))
     out = []
     for run in range(data["a"].shape[0]):
         cap = data["a"].shape[-1]
@@ -104,7 +106,7 @@ def probe(tree, hidden, last: int, online: OnlineEncoder | None = None, z_of=Non
         else:
             noop = np.abs(z2 - z).max(-1) < 1e-6
         params = jax.tree.map(lambda v: v[run], tree["params"])
-        q = _batched(q_fn, params, z, n)
+        q = _batched(lambda o: q_fn(params, o), z, n)
         greedy = q.argmax(-1)
         skills = []
         for o, name in enumerate(names):
@@ -117,10 +119,9 @@ def probe(tree, hidden, last: int, online: OnlineEncoder | None = None, z_of=Non
         out.append({"run": run, "transitions": n, "rewarded": float(np.mean(r > 0)), "noop": float(noop.mean()),
                     "mean_steps": float(k.mean()), "q_std_over_states": float(q.std(0).mean()), "skills": skills})
         if z_of is not None:
-            emb = jax.jit(online)
-            x = _batched(emb, params["repr"], z, n)
-            x0 = _batched(emb, online.init(jax.random.PRNGKey(0)), z, n)
-            zz = _batched(lambda _, o: z_of(o), None, z, n)
+            x = _batched(lambda o: emb(params["repr"], o), z, n)
+            x0 = _batched(lambda o: emb(fresh, o), z, n)
+            zz = _batched(z_of, z, n)
             out[-1].update(x_std_over_states=float(x.std(0).mean()), fresh_x_std_over_states=float(x0.std(0).mean()),
                            z_std_over_states=float(zz.std(0).mean()), z_from_x_r2=decodable(x, zz),
                            z_from_fresh_x_r2=decodable(x0, zz))
